@@ -69,3 +69,20 @@ def test_colour_scale() -> None:
     k[0, 0, 0] = np.nan
     assert eigenvalue_range(k) == (80.0, 310.0)
     assert eigenvalue_range(k[:0]) == (0.0, 1.0)
+
+
+def test_batched_frames_and_quaternions_are_the_single_ones_bit_for_bit() -> None:
+    from vilcli.sim.scene import ellipsoid_frames, matrices_to_quats_xyzw
+
+    rng = np.random.default_rng(3)
+    rot = np.linalg.qr(rng.normal(size=(400, 3, 3)))[0]
+    rot *= np.sign(np.linalg.det(rot))[:, None, None]  # proper rotations, all four branches
+    mats = (rot * rng.uniform(50.0, 300.0, size=(400, 1, 3))) @ np.swapaxes(rot, 1, 2)
+    mats[:5] = np.diag([80.0, 80.0, 200.0])  # repeated eigenvalues
+    s, v = ellipsoid_frames(mats)
+    quats = matrices_to_quats_xyzw(rot)
+    for i in range(len(mats)):
+        s1, v1 = ellipsoid_frame(mats[i])
+        np.testing.assert_array_equal(s[i], s1)
+        np.testing.assert_array_equal(v[i], v1)
+        np.testing.assert_array_equal(quats[i], matrix_to_quat_xyzw(rot[i]))

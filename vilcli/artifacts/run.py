@@ -5,6 +5,11 @@ Payload (n steps): ``t`` (n,) [s]; ``x``, ``x_ref``, ``xdot``, ``xdot_ref``, ``x
 ``qdot``, ``tau``, ``tau_cmd`` (n, 7) [rad, rad/s, N m]; ``K`` (n, 3, 3) [N/m];
 ``f_ext`` (n, 3) [N]; ``goal`` (3,) [m]; ``q_start`` (7,) [rad]. The manifest holds the
 scenario (``params.scenario``) and the summary of :func:`vilcli.sim.runner.summarize`.
+
+The payload's members are stored, not deflated: a 22 s run is about 11 MB of float64,
+which deflate shrinks by a third only, at the cost of most of a ``vil simulate``'s time
+outside the loop (and of every read). Readers take either (a zip member says how it is
+stored), so runs written deflated by earlier versions read the same.
 """
 
 from __future__ import annotations
@@ -47,7 +52,13 @@ def write_run(
     """Write a run (every array of :class:`SimResult`, its summary) as a ``vil.run``
     (``out``: the manifest path, or the transaction that also holds its log and video)."""
     write_artifact(
-        out, "vil.run", result.arrays(), params=params, summary=result.summary, inputs=inputs
+        out,
+        "vil.run",
+        result.arrays(),
+        params=params,
+        summary=result.summary,
+        inputs=inputs,
+        compress=False,
     )
 
 

@@ -241,10 +241,15 @@ def _dim_value(want: int | str, dims: Mapping[str, int]) -> int | str:
     return dims.get(want, want)
 
 
-def npz_bytes(arrays: Mapping[str, np.ndarray]) -> bytes:
-    """Serialise arrays as an NPZ (zip of .npy) with fixed timestamps: same arrays, same bytes."""
+def npz_bytes(arrays: Mapping[str, np.ndarray], *, compress: bool = True) -> bytes:
+    """Serialise arrays as an NPZ (zip of .npy) with fixed timestamps: same arrays, same bytes.
+
+    ``compress``: deflate the members (default); False stores them as they are (for large
+    payloads of floats, where deflate costs much time for little size, e.g. a run's).
+    """
+    method = zipfile.ZIP_DEFLATED if compress else zipfile.ZIP_STORED
     buf = io.BytesIO()
-    with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+    with zipfile.ZipFile(buf, "w", compression=method) as zf:
         for name in sorted(arrays):
             arr = np.ascontiguousarray(arrays[name])
             if arr.dtype.kind == "O":
@@ -252,7 +257,7 @@ def npz_bytes(arrays: Mapping[str, np.ndarray]) -> bytes:
             member = io.BytesIO()
             np.lib.format.write_array(member, arr, allow_pickle=False)
             info = zipfile.ZipInfo(f"{name}.npy", date_time=_ZIP_EPOCH)
-            info.compress_type = zipfile.ZIP_DEFLATED
+            info.compress_type = method
             info.external_attr = 0o644 << 16
             zf.writestr(info, member.getvalue())
     return buf.getvalue()
@@ -1194,9 +1199,11 @@ class ArtifactTransaction(OutputTransaction):
         summary: Mapping[str, Any],
         inputs: Sequence[str | os.PathLike[str] | Mapping[str, str]] = (),
         extra: Mapping[str, Any] | None = None,
+        compress: bool = True,
     ) -> Path:
         """Write the payload and the manifest (which lists every side file written so
-        far, with its sha256) and rename everything into place, manifest last.
+        far, with its sha256) and rename everything into place, manifest last
+        (``compress``: as :func:`npz_bytes`).
 
         The manifest is validated against the kind's schema before anything is renamed;
         a side file that was declared but not written is simply not part of the artifact.
@@ -1208,7 +1215,7 @@ class ArtifactTransaction(OutputTransaction):
         """
         if self.committed:
             raise RuntimeError("transaction already committed")
-        data = npz_bytes(arrays)
+        data = npz_bytes(arrays, compress=compress)
         manifest = self._manifest(kind, data, params, summary, inputs, extra)
         text = self._checked_manifest_text(kind, manifest)
         tmp_npz, tmp_yaml = self._write_temps(data, text)
@@ -1426,15 +1433,20 @@ def write_artifact(
     inputs: Sequence[str | os.PathLike[str] | Mapping[str, str]] = (),
     extra: Mapping[str, Any] | None = None,
     lock_timeout: float | None = None,
+    compress: bool = True,
 ) -> Path:
     """Write an artifact (manifest and NPZ payload, manifest last) as one transaction.
 
     ``out`` is the manifest path (a one-shot :func:`artifact_transaction`: checks, lock,
     stale temporaries, commit) or a transaction already open, which this commits. The
     manifest is validated against the kind's schema before anything touches disk.
-    Returns the manifest path.
+    ``compress``: deflate the payload's members (:func:`npz_bytes`). Returns the manifest
+    path.
     """
-    kw: dict[str, Any] = {"params": params, "summary": summary, "inputs": inputs, "extra": extra}
+    kw: dict[str, Any] = {
+        "params": params, "summary": summary, "inputs": inputs, "extra": extra,
+        "compress": compress,
+    }  # fmt: skip
     if isinstance(out, ArtifactTransaction):
         return out.commit(kind, arrays, **kw)
     with artifact_transaction(out, inputs=inputs, lock_timeout=lock_timeout) as tx:

@@ -153,12 +153,16 @@ def _start_time_ns(text: str) -> int:
     if ns < 0:
         raise UsageError(f"{text!r} is before 1970", "--start-time")
     if ns >= _START_TIME_END_NS:
-        raise UsageError(f"{text!r} is after 2100 (the run log's stamps end there)", "--start-time")
+        raise UsageError(
+            f"{text!r} is after 2037 (the run log's ROS 2 stamps end in January 2038)",
+            "--start-time",
+        )
     return ns
 
 
-#: ``--start-time`` must be before 2100-01-01 (the log's stamps stay far from 2^63 ns).
-_START_TIME_END_NS = 4_102_444_800 * 1_000_000_000
+#: ``--start-time`` must be before 2038-01-01: the ROS 2 stamps of the run log hold their
+#: seconds in an int32, which ends at 2038-01-19 (a run's stamps then fit for 18 days).
+_START_TIME_END_NS = 2_145_916_800 * 1_000_000_000
 
 
 def _video_size(text: str) -> tuple[int, int]:

@@ -48,17 +48,18 @@ from __future__ import annotations
 import functools
 import io
 import os
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from vilcli.artifacts.store import atomic_write_bytes
+from vilcli.sim.cdr import CdrLayout, joint_state_layout, stamp_columns, tf_layout
 from vilcli.sim.scene import (
     eigenvalue_range,
-    ellipsoid_frame,
-    matrix_to_quat_xyzw,
+    ellipsoid_frames,
+    matrices_to_quats_xyzw,
     unit_interval,
     viridis,
     x_axis_to,
@@ -271,7 +272,6 @@ def run_log_from_sim(
         controller's ``damping_from_stiffness``), link transforms by MuJoCo's kinematics.
     """
     from vilcli.sim.arm import load_arm
-    from vilcli.sim.controller import damping_from_stiffness
     from vilcli.sim.urdf import kinematic_tree, urdf_from_mjcf
 
     arm = load_arm() if arm is None else arm
@@ -305,7 +305,7 @@ def run_log_from_sim(
         x_ref=np.asarray(result.x_ref)[idx],
         quat_ref=xyzw[0].copy(),
         K=k_log,
-        D=np.array([damping_from_stiffness(k) if np.all(np.isfinite(k)) else k for k in k_log]),
+        D=_damping(k_log),
         goal=np.asarray(result.goal, dtype=float),
         force_t=forces[0],
         force_id=forces[1],
@@ -316,26 +316,65 @@ def run_log_from_sim(
     )
 
 
+def _damping(k: np.ndarray) -> np.ndarray:
+    """D of each finite K of ``k`` (m, 3, 3) by the controller's rule (a non-finite K is
+    kept as it is): ``vilcli.sim.controller.damping_from_stiffness`` for all at once."""
+    d = np.array(k, dtype=float)
+    ok = np.all(np.isfinite(d), axis=(1, 2))
+    s, e = np.linalg.eigh(0.5 * (d[ok] + np.swapaxes(d[ok], 1, 2)))
+    d[ok] = (e * (2.0 * np.sqrt(np.maximum(s, 0.0)))[:, None, :]) @ np.swapaxes(e, 1, 2)
+    return d
+
+
 def _link_transforms(
     arm: Arm, moving: list[TreeJoint], q: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Each moving link's pose in its parent: (m, L, 3) [m] and (m, L, 4) x y z w."""
+    """Each moving link's pose in its parent: (m, L, 3) [m] and (m, L, 4) x y z w.
+
+    MuJoCo's kinematics per posture, then for all postures at once: the translation
+    R_p^T (p_c - p_p) and the rotation q_p^-1 q_c (MuJoCo's ``mju_mulQuat`` arithmetic),
+    its sign fixed (w >= 0) so that the same pose always gives the same bytes.
+    """
     import mujoco
 
     model = arm.model
     data = mujoco.MjData(model)
-    tr = np.zeros((len(q), len(moving), 3))
-    rot = np.zeros((len(q), len(moving), 4))
-    pairs = []
+    parents, children = [], []
     for tj in moving:
         assert tj.body_id is not None
-        pairs.append((int(model.body_parentid[tj.body_id]), tj.body_id))
+        parents.append(int(model.body_parentid[tj.body_id]))
+        children.append(tj.body_id)
+    m = len(q)
+    xpos = np.empty((m, model.nbody, 3))
+    xmat = np.empty((m, model.nbody, 3, 3))
+    xquat = np.empty((m, model.nbody, 4))
     for k, qk in enumerate(q):
         data.qpos[:] = qk
         mujoco.mj_kinematics(model, data)
-        for j, (parent, child) in enumerate(pairs):
-            tr[k, j], rot[k, j] = _relative_pose(data, parent, child)
-    return tr, rot
+        xpos[k], xquat[k] = data.xpos, data.xquat
+        xmat[k] = data.xmat.reshape(-1, 3, 3)
+    d = xpos[:, children] - xpos[:, parents]  # (m, L, 3)
+    r = xmat[:, parents]  # (m, L, 3, 3)
+    tr = np.stack([(r[..., 0, i] * d[..., 0] + r[..., 1, i] * d[..., 1]) + r[..., 2, i] * d[..., 2]
+                   for i in range(3)], axis=-1)  # fmt: skip
+    rel = _quat_mul(xquat[:, parents] * np.array([1.0, -1.0, -1.0, -1.0]), xquat[:, children])
+    rel[rel[..., 0] < 0] *= -1.0
+    return tr, rel[..., [1, 2, 3, 0]]
+
+
+def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a b of quaternions (..., 4), w x y z, term by term as ``mju_mulQuat``."""
+    a0, a1, a2, a3 = (a[..., i] for i in range(4))
+    b0, b1, b2, b3 = (b[..., i] for i in range(4))
+    return np.stack(
+        [
+            a0 * b0 - a1 * b1 - a2 * b2 - a3 * b3,
+            a0 * b1 + a1 * b0 + a2 * b3 - a3 * b2,
+            a0 * b2 - a1 * b3 + a2 * b0 + a3 * b1,
+            a0 * b3 + a1 * b2 - a2 * b1 + a3 * b0,
+        ],
+        axis=-1,
+    )
 
 
 def _run_metadata(
@@ -362,21 +401,6 @@ def _run_metadata(
 def _xyzw(wxyz: Any) -> tuple[float, float, float, float]:
     w, x, y, z = (float(v) for v in wxyz)
     return (x, y, z, w)
-
-
-def _relative_pose(data: Any, parent: int, child: int) -> tuple[np.ndarray, np.ndarray]:
-    """Child body pose in the parent body frame: translation (3,) [m], quaternion x y z w."""
-    import mujoco
-
-    r_p = data.xmat[parent].reshape(3, 3)
-    pos = r_p.T @ (data.xpos[child] - data.xpos[parent])
-    inv = np.zeros(4)
-    mujoco.mju_negQuat(inv, data.xquat[parent])
-    rel = np.zeros(4)
-    mujoco.mju_mulQuat(rel, inv, data.xquat[child])
-    if rel[0] < 0:  # one sign per rotation: the same bytes for the same pose
-        rel = -rel
-    return pos, rel[[1, 2, 3, 0]]
 
 
 def _force_samples(
@@ -434,11 +458,9 @@ class _Out:
 
     def __init__(self, writer: Any) -> None:
         from mcap_protobuf.schema import register_schema
-        from mcap_ros2._dynamic import serialize_dynamic  # the encoder of mcap_ros2's Writer
 
         self.writer = writer
         self.channels: dict[str, int] = {}
-        self.encoders: dict[str, Any] = {}
         self.counts: dict[str, int] = {}
         schemas: dict[str, int] = {}
         for topic, (name, encoding) in CHANNELS.items():
@@ -446,25 +468,24 @@ class _Out:
                 if encoding == "cdr":
                     text = ROS2_MSGDEFS[name]
                     schemas[name] = writer.register_schema(name, "ros2msg", text.encode())
-                    self.encoders[name] = serialize_dynamic(name, text)[name]
                 else:
                     schemas[name] = register_schema(writer, _message_class(name))
             self.channels[topic] = writer.register_channel(topic, encoding, schemas[name])
             self.counts[topic] = 0
 
-    def put(self, topic: str, stamp: int, message: Any) -> None:
-        name, encoding = CHANNELS[topic]
-        if encoding == "cdr":
-            data: bytes = self.encoders[name](message)
-        else:
-            data = message.SerializeToString(deterministic=True)
+    def put(self, topic: str, stamp: int, data: bytes) -> None:
+        """One message of ``topic`` (its encoded bytes) at ``stamp`` [ns]."""
         seq = self.counts[topic]
         self.writer.add_message(self.channels[topic], stamp, data, stamp, sequence=seq)
         self.counts[topic] = seq + 1
 
 
 def write_run_log(path: str | os.PathLike[str], run: RunLog) -> dict[str, int]:
-    """Write ``run`` as an MCAP file (replaced atomically); returns topic -> message count."""
+    """Write ``run`` as an MCAP file (replaced atomically); returns topic -> message count.
+
+    The ROS 2 messages of every step are encoded at once (:mod:`vilcli.sim.cdr`), the
+    Foxglove ones from numbers computed for every step at once (:func:`_visual_steps`).
+    """
     from mcap.writer import CompressionType, Writer
 
     from vilcli import __version__
@@ -477,61 +498,66 @@ def write_run_log(path: str | os.PathLike[str], run: RunLog) -> dict[str, int]:
     writer.add_metadata("vil.visualisation", _style_metadata(run))
     stamps = stamps_ns(run.t, run.start_time_ns)
     t0 = int(run.start_time_ns)
-    out.put("/robot_description", t0, {"data": run.robot_description})
-    out.put("/tf_static", t0, {"transforms": [_static_tf(s, t0) for s in run.static_tf]})
-    out.put("/reference_path", t0, _reference_path(run, t0))
-    force_stamps = stamps_ns(run.force_t, run.start_time_ns)
+    out.put("/robot_description", t0, _string_cdr(run.robot_description))
+    out.put("/tf_static", t0, _static_tf_cdr(run.static_tf, t0))
+    out.put("/reference_path", t0, _pb_bytes(_reference_path(run, t0)))
+    tf, joints = _step_cdr(run, stamps)
+    visuals = _visual_steps(run, stamps)
+    force_stamps = stamps_ns(run.force_t, run.start_time_ns).tolist()
     e = 0
-    for i, stamp in enumerate(int(s) for s in stamps):
+    for i, stamp in enumerate(stamps.tolist()):
         while e < len(force_stamps) and force_stamps[e] <= stamp:
-            out.put("/external_force", int(force_stamps[e]), _force_update(run, e))
+            out.put("/external_force", force_stamps[e], _pb_bytes(_force_update(run, e)))
             e += 1
-        _write_step(out, run, i, stamp)
+        out.put("/tf", stamp, tf[i].tobytes())
+        out.put("/joint_states", stamp, joints[i].tobytes())
+        for topic, data in zip(_VISUAL_TOPICS, next(visuals), strict=True):
+            out.put(topic, stamp, data)
     for k in range(e, len(force_stamps)):  # after the last logged step (none normally)
-        out.put("/external_force", int(force_stamps[k]), _force_update(run, k))
+        out.put("/external_force", force_stamps[k], _pb_bytes(_force_update(run, k)))
     writer.finish()
     atomic_write_bytes(path, buf.getvalue())
     return dict(out.counts)
 
 
-def _write_step(out: _Out, run: RunLog, i: int, stamp: int) -> None:
-    header = {"stamp": _ros_time(stamp), "frame_id": ""}
-    transforms = [
-        {
-            "header": {"stamp": header["stamp"], "frame_id": parent},
-            "child_frame_id": child,
-            "transform": {
-                "translation": _xyz(run.tf_translation[i, j]),
-                "rotation": _quat(run.tf_rotation[i, j]),
-            },
-        }
-        for j, (parent, child) in enumerate(zip(run.tf_parents, run.tf_children, strict=True))
-    ]
-    out.put("/tf", stamp, {"transforms": transforms})
-    out.put(
-        "/joint_states",
-        stamp,
-        {
-            "header": header,
-            "name": list(run.joint_names),
-            "position": [float(v) for v in run.q[i]],
-            "velocity": [float(v) for v in run.qdot[i]],
-            "effort": [float(v) for v in run.tau[i]],
-        },
-    )
-    out.put("/ee/pose", stamp, _pose_in_frame(stamp, run.root_frame, run.x[i], run.quat[i]))
-    out.put(
-        "/ee/reference", stamp, _pose_in_frame(stamp, run.root_frame, run.x_ref[i], run.quat_ref)
-    )
-    out.put("/stiffness", stamp, _impedance_update(run, i, stamp))
+def _pb_bytes(message: Any) -> bytes:
+    data: bytes = message.SerializeToString(deterministic=True)
+    return data
 
 
-def _static_tf(s: StaticTransform, stamp: int) -> dict[str, Any]:
-    return {
-        "header": {"stamp": _ros_time(stamp), "frame_id": s.parent},
-        "child_frame_id": s.child,
-        "transform": {"translation": _xyz(s.translation), "rotation": _quat(s.rotation)},
-    }
+def _string_cdr(text: str) -> bytes:
+    """std_msgs/String ``text``, CDR."""
+    layout = CdrLayout()
+    layout.string(text)
+    return layout.encode(1, {})[0].tobytes()
+
+
+def _static_tf_cdr(static: tuple[StaticTransform, ...], stamp: int) -> bytes:
+    """tf2_msgs/TFMessage of the fixed transforms at ``stamp`` [ns], CDR."""
+    layout = tf_layout(tuple(s.parent for s in static), tuple(s.child for s in static))
+    cols = stamp_columns(np.array([stamp], dtype=np.int64))
+    for j, s in enumerate(static):
+        cols[f"t{j}"] = np.array([s.translation], dtype=float)
+        cols[f"r{j}"] = np.array([s.rotation], dtype=float)
+    return layout.encode(1, cols)[0].tobytes()
+
+
+def _step_cdr(run: RunLog, stamps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The /tf and /joint_states messages of every logged step: (m, size) bytes each."""
+    m = len(stamps)
+    cols = stamp_columns(stamps)
+    tf_cols = dict(cols)
+    for j in range(len(run.tf_children)):
+        tf_cols[f"t{j}"] = run.tf_translation[:, j]
+        tf_cols[f"r{j}"] = run.tf_rotation[:, j]
+    tf = tf_layout(run.tf_parents, run.tf_children).encode(m, tf_cols)
+    js_cols = dict(cols, position=run.q, velocity=run.qdot, effort=run.tau)
+    joints = joint_state_layout(run.joint_names).encode(m, js_cols)
+    return tf, joints
+
+
+#: The Foxglove topics written at every logged step, in this order.
+_VISUAL_TOPICS = ("/ee/pose", "/ee/reference", "/stiffness")
 
 
 def _style_metadata(run: RunLog) -> dict[str, str]:
@@ -555,19 +581,6 @@ def _style_metadata(run: RunLog) -> dict[str, str]:
             f"length = |f| x {st.force_length!r} m/N"
         ),
     }
-
-
-def _ros_time(ns: int) -> dict[str, int]:
-    sec, nsec = divmod(int(ns), 1_000_000_000)
-    return {"sec": sec, "nanosec": nsec}
-
-
-def _xyz(v: Any) -> dict[str, float]:
-    return {"x": float(v[0]), "y": float(v[1]), "z": float(v[2])}
-
-
-def _quat(q: Any) -> dict[str, float]:
-    return {"x": float(q[0]), "y": float(q[1]), "z": float(q[2]), "w": float(q[3])}
 
 
 # --------------------------------------------------------------------------- Foxglove
@@ -629,19 +642,6 @@ def _pose_in_frame(stamp: int, frame: str, x: Any, quat_xyzw: Any) -> Any:
     return _pb().PoseInFrame(timestamp=_stamp(stamp), frame_id=frame, pose=_pose(x, quat_xyzw))
 
 
-def _ellipsoid(
-    s: np.ndarray, rot: np.ndarray, size: float, center: Any, rgb: Any, alpha: float
-) -> Any:
-    """A SpherePrimitive: diameter s_i x size along column i of ``rot`` (``ellipsoid_frame``)."""
-    d = np.maximum(s, 0.0) * size
-    pb = _pb()
-    return pb.SpherePrimitive(
-        pose=_pose(center, matrix_to_quat_xyzw(rot)),
-        size=pb.Vector3(x=float(d[0]), y=float(d[1]), z=float(d[2])),
-        color=_color(rgb, alpha),
-    )
-
-
 def _label(text: str, position: Any) -> Any:
     pb = _pb()
     return pb.TextPrimitive(
@@ -654,34 +654,101 @@ def _label(text: str, position: Any) -> Any:
     )
 
 
-def _impedance_update(run: RunLog, i: int, stamp: int) -> Any:
-    """The K ellipsoid at the tool and the D ellipsoid beside it, with their eigenvalues."""
+@dataclass(frozen=True)
+class _Ellipsoid:
+    """One ellipsoid entity at every logged step (m steps), as plain Python numbers.
+
+    Attributes:
+        name: the entity id; center, top: (m, 3) [m] its centre and its label's position;
+        size: (m, 3) [m] its diameters; quat: (m, 4) x y z w; rgb: (m, 3); text: (m,).
+    """
+
+    name: str
+    center: list[list[float]]
+    top: list[list[float]]
+    size: list[list[float]]
+    quat: list[list[float]]
+    rgb: list[tuple[float, float, float]]
+    text: list[str]
+
+
+def _ellipsoids(run: RunLog, ok: np.ndarray) -> tuple[_Ellipsoid, _Ellipsoid]:
+    """The K ellipsoid at the tool and the D ellipsoid beside it (``LogStyle``), at the
+    steps ``ok`` (m,) (the others get NaN numbers and are not drawn)."""
+    st = run.style
+    out = []
+    for name, mats, size, offset, unit in (
+        ("stiffness", run.K, st.k_size, (0.0, 0.0, 0.0), "N/m"),
+        ("damping", run.D, st.d_size, st.d_offset, "N s/m"),
+    ):
+        s = np.full((len(ok), 3), np.nan)
+        rot = np.full((len(ok), 3, 3), np.nan)
+        s[ok], rot[ok] = ellipsoid_frames(mats[ok])
+        center = run.x + np.asarray(offset) if name == "damping" else run.x
+        top = center + np.column_stack(
+            [np.zeros(len(ok)), np.zeros(len(ok)), 0.5 * size * np.maximum(s[:, -1], 0.0) + 0.04]
+        )
+        if name == "stiffness":
+            rgb = [viridis(unit_interval(v, *run.stiffness_range)) for v in s[:, 0].tolist()]
+        else:
+            rgb = [(0.55, 0.6, 0.7)] * len(ok)
+        head = f"{name[0].upper()} [{unit}]: "
+        quat = np.full((len(ok), 4), np.nan)
+        quat[ok] = matrices_to_quats_xyzw(rot[ok])
+        out.append(
+            _Ellipsoid(
+                name=name,
+                center=center.tolist(),
+                top=top.tolist(),
+                size=(np.maximum(s, 0.0) * size).tolist(),
+                quat=quat.tolist(),
+                rgb=rgb,
+                text=[head + " / ".join(f"{v:.1f}" for v in row) for row in s.tolist()],
+            )
+        )
+    return out[0], out[1]
+
+
+def _visual_steps(run: RunLog, stamps: np.ndarray) -> Iterator[tuple[bytes, bytes, bytes]]:
+    """Per logged step, the encoded /ee/pose, /ee/reference and /stiffness messages."""
+    frame = run.root_frame
+    x, quat, x_ref = run.x.tolist(), run.quat.tolist(), run.x_ref.tolist()
+    quat_ref = [float(v) for v in run.quat_ref]
+    ok = np.all(np.isfinite(run.K), axis=(1, 2)) & np.all(np.isfinite(run.D), axis=(1, 2))
+    ok &= np.all(np.isfinite(run.x), axis=1)
+    shapes = _ellipsoids(run, ok)
+    for i, (stamp, drawn) in enumerate(zip(stamps.tolist(), ok.tolist(), strict=True)):
+        yield (
+            _pb_bytes(_pose_in_frame(stamp, frame, x[i], quat[i])),
+            _pb_bytes(_pose_in_frame(stamp, frame, x_ref[i], quat_ref)),
+            _pb_bytes(_impedance_update(run, shapes if drawn else (), i, stamp)),
+        )
+
+
+def _impedance_update(run: RunLog, shapes: tuple[_Ellipsoid, ...], i: int, stamp: int) -> Any:
+    """The ellipsoids ``shapes`` at step i with their eigenvalues; none: delete them all (a
+    non-finite step)."""
     pb = _pb()
-    k, d, x = run.K[i], run.D[i], run.x[i]
-    if not (np.all(np.isfinite(k)) and np.all(np.isfinite(d)) and np.all(np.isfinite(x))):
+    if not shapes:
         return pb.SceneUpdate(
             deletions=[pb.SceneEntityDeletion(timestamp=_stamp(stamp), type=1)]  # ALL
         )
-    st = run.style
+    alpha = run.style.alpha
     entities = []
-    for name, mat, size, center, unit in (
-        ("stiffness", k, st.k_size, x, "N/m"),
-        ("damping", d, st.d_size, x + np.asarray(st.d_offset), "N s/m"),
-    ):
-        s, rot = ellipsoid_frame(mat)
-        if name == "stiffness":
-            rgb = viridis(unit_interval(float(s[0]), *run.stiffness_range))
-        else:
-            rgb = (0.55, 0.6, 0.7)
-        top = np.asarray(center) + np.array([0.0, 0.0, 0.5 * size * max(float(s[-1]), 0.0) + 0.04])
-        text = f"{name[0].upper()} [{unit}]: " + " / ".join(f"{v:.1f}" for v in s)
+    for e in shapes:
+        size = e.size[i]
+        sphere = pb.SpherePrimitive(
+            pose=_pose(e.center[i], e.quat[i]),
+            size=pb.Vector3(x=size[0], y=size[1], z=size[2]),
+            color=_color(e.rgb[i], alpha),
+        )
         entities.append(
             pb.SceneEntity(
                 timestamp=_stamp(stamp),
                 frame_id=run.root_frame,
-                id=name,
-                spheres=[_ellipsoid(s, rot, size, center, rgb, st.alpha)],
-                texts=[_label(text, top)],
+                id=e.name,
+                spheres=[sphere],
+                texts=[_label(e.text[i], e.top[i])],
             )
         )
     return pb.SceneUpdate(entities=entities)

@@ -43,6 +43,62 @@ def ellipsoid_frame(mat: Any) -> tuple[np.ndarray, np.ndarray]:
     return s, v
 
 
+def ellipsoid_frames(mats: Any) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`ellipsoid_frame` of each matrix of ``mats`` (m, 3, 3), in one pass: the
+    eigenvalues (m, 3) and the rotations (m, 3, 3), the same numbers (the same LAPACK
+    routine per matrix, the same sign rules)."""
+    m = np.asarray(mats, dtype=float).reshape(-1, 3, 3)
+    s, v = np.linalg.eigh(0.5 * (m + np.swapaxes(m, 1, 2)))
+    rows = np.arange(len(v))
+    for j in range(3):
+        col = v[:, :, j]
+        flip = col[rows, np.argmax(np.abs(col), axis=1)] < 0
+        col[flip] = -col[flip]
+    if len(v):
+        v[np.linalg.det(v) < 0, :, 2] *= -1.0
+    return s, v
+
+
+def matrices_to_quats_xyzw(r: Any) -> np.ndarray:
+    """:func:`matrix_to_quat_xyzw` of each rotation of ``r`` (m, 3, 3): (m, 4), x y z w."""
+    m = np.asarray(r, dtype=float).reshape(-1, 3, 3)
+    tr = np.trace(m, axis1=1, axis2=2)
+    diag = np.diagonal(m, axis1=1, axis2=2)
+    branch = np.argmax(np.column_stack([tr, diag]), axis=1)
+    q = np.zeros((len(m), 4))
+    rows = branch == 0
+    if rows.any():
+        mk = m[rows]
+        w = 0.5 * np.sqrt(np.maximum(1.0 + tr[rows], 0.0))
+        f = 0.25 / w
+        q[rows, 0] = (mk[:, 2, 1] - mk[:, 1, 2]) * f
+        q[rows, 1] = (mk[:, 0, 2] - mk[:, 2, 0]) * f
+        q[rows, 2] = (mk[:, 1, 0] - mk[:, 0, 1]) * f
+        q[rows, 3] = w
+    for i in range(3):
+        rows = branch == i + 1
+        if not rows.any():
+            continue
+        j, h = (i + 1) % 3, (i + 2) % 3
+        mk = m[rows]
+        a = 0.5 * np.sqrt(np.maximum(1.0 + mk[:, i, i] - mk[:, j, j] - mk[:, h, h], 0.0))
+        f = 0.25 / a
+        q[rows, i] = a
+        q[rows, j] = (mk[:, j, i] + mk[:, i, j]) * f
+        q[rows, h] = (mk[:, h, i] + mk[:, i, h]) * f
+        q[rows, 3] = (mk[:, h, j] - mk[:, j, h]) * f
+    q /= _norm4(q)[:, None]
+    q[q[:, 3] < 0] *= -1.0
+    return q
+
+
+def _norm4(q: np.ndarray) -> np.ndarray:
+    """|q| of quaternions (..., 4), summed in a fixed order (the same bits on any machine,
+    one quaternion or many)."""
+    sq = q * q
+    return np.sqrt(((sq[..., 0] + sq[..., 1]) + sq[..., 2]) + sq[..., 3])
+
+
 def matrix_to_quat_xyzw(r: Any) -> np.ndarray:
     """Unit quaternion x y z w (w >= 0) of a rotation matrix (3, 3) (Shepperd's method)."""
     m = np.asarray(r, dtype=float)
@@ -63,7 +119,7 @@ def matrix_to_quat_xyzw(r: Any) -> np.ndarray:
         q[j] = (m[j, i] + m[i, j]) * f
         q[h] = (m[h, i] + m[i, h]) * f
         q[3] = (m[h, j] - m[j, h]) * f
-    q /= np.linalg.norm(q)
+    q /= _norm4(q)
     return -q if q[3] < 0 else q
 
 
