@@ -9,7 +9,11 @@ the ratios mean the same on another machine:
   1.25x of the latter);
 - a fresh-process ``vil simulate`` of that run end to end (MCAP off), against a fresh
   Python that imports numpy and mujoco and runs the same number of bare ``mj_step`` (the
-  floor of any simulator process). Target: 22 s simulated in under 0.55 s (40x real time).
+  floor of any simulator process). Target: 22 s simulated in under 0.55 s (40x real time),
+  the best of the repeats (wall times on a shared machine only ever get slower); the
+  median and the CPU time (user + system) are printed too;
+- the same with the MCAP log (``--mcap``, as ``make reproduce`` runs it), against the
+  run without it.
 
 The example's model and stiffness artifacts are made once with the ``vil`` stages (into
 ``OUT/artifacts``, reused by later runs); run it from a repository checkout.
@@ -121,6 +125,10 @@ def bare_steps_us(n: int = 4000, repeat: int = 5) -> dict[str, float]:
     return {"mj_step_us": 1e6 * statistics.median(bare), "limit_us": 1e6 * statistics.median(full)}
 
 
+#: The loop's target: at most this times mj_step + mj_jacSite + the bias read per step.
+LOOP_TARGET = 1.25
+
+
 def bench_loop(model_path: Path, stiff_path: Path, repeat: int = 5) -> dict[str, Any]:
     """The paper-variable run in this process: loop cost per step against the bare loops.
 
@@ -157,35 +165,68 @@ def bench_loop(model_path: Path, stiff_path: Path, repeat: int = 5) -> dict[str,
         f"({scenario.dt / (fig['loop_us'] * 1e-6):.0f}x real time), status {run.status}; "
         f"bare mj_step {fig['mj_step_us']:.2f} us (ratio {fig['ratio_mj_step']:.2f}); "
         f"mj_step + mj_jacSite + bias read {fig['limit_us']:.2f} us (ratio "
-        f"{fig['ratio_limit']:.2f}, target <= 1.25); medians of {repeat}"
+        f"{fig['ratio_limit']:.2f}, target <= {LOOP_TARGET}: "
+        f"{_met(fig['ratio_limit'] <= LOOP_TARGET)}); medians of {repeat}"
     )
     return {"steps": len(run.t), "status": run.status, "repeat": repeat, **fig}
 
 
-def _wall(cmd: list[str], repeat: int) -> float:
-    """Median wall time [s] of ``cmd`` run ``repeat`` times in fresh processes."""
-    times = []
+def _timed(cmd: list[str], repeat: int) -> dict[str, float]:
+    """Wall and CPU time [s] of ``cmd`` run ``repeat`` times in fresh processes: the
+    median and the best wall time, and the median CPU time (user + system of the child)."""
+    import resource
+
+    walls, cpus = [], []
     for _ in range(repeat):
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
         t0 = time.perf_counter()
         subprocess.run(cmd, check=True, cwd=ROOT, capture_output=True)
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+        walls.append(time.perf_counter() - t0)
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpus.append(after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime)
+    med = statistics.median
+    return {"wall_s": med(walls), "best_wall_s": min(walls), "cpu_s": med(cpus)}
+
+
+def _met(ok: bool) -> str:
+    return "met" if ok else "missed"
+
+
+#: Fresh-process target of the 22 s run with the MCAP log off [s wall] (40x real time).
+FRESH_TARGET_S = 0.55
 
 
 def bench_fresh(out: Path, model: Path, stiff: Path, repeat: int = 5) -> dict[str, Any]:
-    """Fresh-process ``vil simulate`` of the 22 s run against the fresh-process floor."""
+    """Fresh-process ``vil simulate`` of the 22 s run, without and with the MCAP log,
+    against the fresh-process floor (python + numpy + mujoco + as many bare mj_step)."""
     run_path = out / "run-variable.yaml"
     cmd = [*_vil(), "simulate", str(model), "--stiffness", str(stiff)]
     cmd += ["--scenario", str(SCENARIO), "-o", str(run_path)]
+    mcap = [*cmd, "--mcap", str(out / "run-variable.mcap"), "--start-time", "0"]
     subprocess.run(cmd, check=True, cwd=ROOT, capture_output=True)  # (a cold cache compiles)
-    wall = _wall(cmd, repeat)
-    floor = _wall([sys.executable, "-c", _FLOOR, "22000"], repeat)
-    res = {"wall_s": wall, "real_time_factor": 22.0 / wall, "floor_s": floor}
-    res["ratio_floor"] = wall / floor
+    off, on = _timed(cmd, repeat), _timed(mcap, repeat)
+    floor = _timed([sys.executable, "-c", _FLOOR, "22000"], repeat)
+    res = {
+        "wall_s": off["wall_s"],
+        "best_wall_s": off["best_wall_s"],
+        "cpu_s": off["cpu_s"],
+        "real_time_factor": 22.0 / off["best_wall_s"],
+        "floor_s": floor["best_wall_s"],
+        "ratio_floor": off["best_wall_s"] / floor["best_wall_s"],
+        "mcap": on,
+        "ratio_mcap": on["best_wall_s"] / off["best_wall_s"],
+    }
     print(
-        f"vil simulate, fresh process, 22 s run: {wall:.3f} s wall (median of {repeat}) = "
-        f"{res['real_time_factor']:.1f}x real time (target >= 40x, < 0.55 s); fresh python "
-        f"+ numpy + mujoco + 22000 bare mj_step {floor:.3f} s (ratio {res['ratio_floor']:.2f})"
+        f"vil simulate, fresh process, 22 s run, MCAP off: {off['best_wall_s']:.3f} s wall "
+        f"(best of {repeat}; median {off['wall_s']:.3f} s, CPU {off['cpu_s']:.3f} s) = "
+        f"{res['real_time_factor']:.1f}x real time; target < {FRESH_TARGET_S} s (40x): "
+        f"{_met(off['best_wall_s'] < FRESH_TARGET_S)}; fresh python + numpy + mujoco + 22000 "
+        f"bare mj_step {floor['best_wall_s']:.3f} s (ratio {res['ratio_floor']:.2f})"
+    )
+    print(
+        f"vil simulate, fresh process, 22 s run, MCAP on (100 Hz log): {on['best_wall_s']:.3f} "
+        f"s wall (best of {repeat}; median {on['wall_s']:.3f} s, CPU {on['cpu_s']:.3f} s), "
+        f"ratio to MCAP off {res['ratio_mcap']:.2f} (no target of its own)"
     )
     return res
 

@@ -94,6 +94,7 @@ def simulate_cmd(
     --scenario examples/scenarios/paper-variable.yaml -o out/run-variable.yaml
     """
 
+    _import_mujoco_headless()
     from vilcli.stages.simulate import SimulateRequest, run_simulate
 
     req = SimulateRequest(
@@ -119,6 +120,23 @@ def simulate_cmd(
     error = done.diverged()
     if error is not None:
         raise error
+
+
+def _import_mujoco_headless() -> None:
+    """Import mujoco without its GLFW binding (its cffi set-up is a fifth of mujoco's
+    import time): a run needs no window system, and ``--video`` makes its own offscreen
+    context (:func:`vilcli.sim.video.offscreen_context`). Only when mujoco is not imported
+    yet and ``MUJOCO_GL`` is not set; the environment is left as it was."""
+    import os
+    import sys
+
+    if "mujoco" in sys.modules or "MUJOCO_GL" in os.environ:
+        return
+    os.environ["MUJOCO_GL"] = "disable"
+    try:
+        import mujoco  # noqa: F401
+    finally:
+        del os.environ["MUJOCO_GL"]
 
 
 def _progress(bar: Bar) -> Callable[[int, int], None]:
