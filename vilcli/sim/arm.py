@@ -346,16 +346,19 @@ def rotation_error(r_target: np.ndarray, r: np.ndarray) -> np.ndarray:
     ``r_target @ r.T`` [rad].
     """
     err = np.asarray(r_target) @ np.asarray(r).T
-    cos = float(np.clip((np.trace(err) - 1.0) / 2.0, -1.0, 1.0))
-    axis = np.array([err[2, 1] - err[1, 2], err[0, 2] - err[2, 0], err[1, 0] - err[0, 1]])
+    (e00, e01, e02), (e10, e11, e12), (e20, e21, e22) = err.tolist()
+    cos = ((e00 + e11) + e22 - 1.0) / 2.0  # (the trace, summed in numpy's order)
+    cos = min(max(cos, -1.0), 1.0) if cos == cos else cos  # clipped (NaN stays NaN)
+    axis = (e21 - e12, e02 - e20, e10 - e01)
     angle = math.acos(cos)
     s = math.sin(angle)
     if s < 1e-9:
         if cos > 0:  # no rotation: first-order formula
-            return 0.5 * axis
+            return np.array([0.5 * a for a in axis])
         # angle ~ pi: axis from the symmetric part
         sym = (err + np.eye(3)) / 2.0
         k = int(np.argmax(np.diag(sym)))
         v = sym[:, k] / math.sqrt(max(sym[k, k], 1e-300))
         return angle * v
-    return angle * axis / (2.0 * s)
+    two_s = 2.0 * s
+    return np.array([angle * a / two_s for a in axis])

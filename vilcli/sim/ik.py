@@ -194,7 +194,7 @@ def _refine(
 
     max_iter, tol_pos, tol_rot = budget.max_iter, budget.tol_pos, budget.tol_rot
     damping, max_step, stall_iter = budget.damping, budget.max_step, budget.stall_iter
-    model = arm.model
+    model, site = arm.model, arm.site_id
     nv = model.nv
     lo_q, hi_q = arm.q_lower, arm.q_upper
     q = np.clip(np.asarray(q0, dtype=float), lo_q, hi_q)
@@ -206,14 +206,19 @@ def _refine(
     since_best = 0
     it = 0
     pos_err = rot_err = math.inf
+    kinematics, com_pos, jac_site = mujoco.mj_kinematics, mujoco.mj_comPos, mujoco.mj_jacSite
+    solve, sqrt = np.linalg.solve, math.sqrt
+    xpos, xmat = d.site_xpos[site], d.site_xmat[site].reshape(3, 3)  # (views of d)
+    qpos, jacp, jacr = d.qpos, jac[:3], jac[3:]
     for it in range(max_iter + 1):
-        d.qpos[:] = q
-        mujoco.mj_kinematics(model, d)
-        mujoco.mj_comPos(model, d)
-        err[:3] = p_star - d.site_xpos[arm.site_id]
-        err[3:] = rotation_error(r_star, d.site_xmat[arm.site_id].reshape(3, 3))
-        pos_err = float(np.linalg.norm(err[:3]))
-        rot_err = float(np.linalg.norm(err[3:]))
+        qpos[:] = q
+        kinematics(model, d)
+        com_pos(model, d)
+        err[:3] = p_star - xpos
+        err[3:] = rotation_error(r_star, xmat)
+        e_pos, e_rot = err[:3], err[3:]
+        pos_err = sqrt(float(e_pos.dot(e_pos)))  # (= np.linalg.norm, bit for bit)
+        rot_err = sqrt(float(e_rot.dot(e_rot)))
         if (pos_err < tol_pos and rot_err < tol_rot) or it == max_iter:
             break
         total = pos_err + rot_err
@@ -223,17 +228,18 @@ def _refine(
             since_best += 1
             if since_best >= stall_iter:
                 break
-        mujoco.mj_jacSite(model, d, jac[:3], jac[3:], arm.site_id)
-        dq = np.linalg.solve(jac.T @ jac + lam2 * eye, jac.T @ err)
-        peak = float(np.max(np.abs(dq)))
+        jac_site(model, d, jacp, jacr, site)
+        jt = jac.T
+        dq = solve(jt @ jac + lam2 * eye, jt @ err)
+        peak = float(np.abs(dq).max())
         if peak > max_step:
             dq *= max_step / peak
         lo = np.maximum(lo_q - q, -max_step)
         hi = np.minimum(hi_q - q, max_step)
-        if np.any(dq < lo) or np.any(dq > hi):
+        if (dq < lo).any() or (dq > hi).any():
             # q is inside the box, so dq = 0 is feasible
             dq = box_qp_step(jac, err, damping, np.minimum(lo, 0.0), np.maximum(hi, 0.0))
-        q = np.clip(q + dq, lo_q, hi_q)
+        q = np.minimum(np.maximum(q + dq, lo_q), hi_q)  # (np.clip, without its overhead)
     return q, pos_err, rot_err, it
 
 
@@ -265,23 +271,25 @@ def _polish(
     """
     import mujoco
 
-    model = arm.model
+    model, site = arm.model, arm.site_id
     centre, half = 0.5 * (arm.q_upper + arm.q_lower), 0.5 * (arm.q_upper - arm.q_lower)
     w = 2.0 / (half * half)  # the Hessian of c, diagonal: grad c = w (q - centre)
     jac = np.zeros((6, model.nv))
+    err = np.zeros(6)
     q = np.array(q0, dtype=float)
     n_prev: np.ndarray | None = None
     g_prev = s_prev = 0.0
+    xpos, xmat = d.site_xpos[site], d.site_xmat[site].reshape(3, 3)  # (views of d)
+    kinematics, com_pos, jac_site = mujoco.mj_kinematics, mujoco.mj_comPos, mujoco.mj_jacSite
+    svd, solve = np.linalg.svd, np.linalg.solve
     for _ in range(max_iter):
         d.qpos[:] = q
-        mujoco.mj_kinematics(model, d)
-        mujoco.mj_comPos(model, d)
-        err = np.concatenate(
-            [p_star - d.site_xpos[arm.site_id],
-             rotation_error(r_star, d.site_xmat[arm.site_id].reshape(3, 3))]
-        )  # fmt: skip
-        mujoco.mj_jacSite(model, d, jac[:3], jac[3:], arm.site_id)
-        _, sv, vt = np.linalg.svd(jac)
+        kinematics(model, d)
+        com_pos(model, d)
+        err[:3] = p_star - xpos
+        err[3:] = rotation_error(r_star, xmat)
+        jac_site(model, d, jac[:3], jac[3:], site)
+        _, sv, vt = svd(jac)
         if sv[-1] < 1e-6:  # near a singularity the manifold is not a smooth curve here
             return None
         n = vt[-1] if n_prev is None or vt[-1] @ n_prev >= 0.0 else -vt[-1]
@@ -291,14 +299,14 @@ def _polish(
             secant = (g - g_prev) / s_prev
             curv = secant if secant > 1e-3 * curv else curv
         step = -g / curv
-        dq = jac.T @ np.linalg.solve(jac @ jac.T, err) + step * n
-        peak = float(np.max(np.abs(dq)))
+        dq = jac.T @ solve(jac @ jac.T, err) + step * n
+        peak = float(np.abs(dq).max())
         if peak < POLISH_TOL:
             return q
         scale = min(1.0, max_step / peak)
         moving = dq != 0.0  # stay inside the joint box
         room = np.where(dq > 0, arm.q_upper - q, arm.q_lower - q)[moving] / dq[moving]
-        scale = min(scale, 0.9 * float(np.min(room)))
+        scale = min(scale, 0.9 * float(room.min()))
         q = q + scale * dq
         n_prev, g_prev, s_prev = n, g, scale * step
     return None
