@@ -316,3 +316,27 @@ def test_importing_the_modules_loads_no_heavy_library() -> None:
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert out.returncode == 0, out.stdout + out.stderr
+
+
+def test_refilled_messages_are_those_built_afresh(written: dict[str, Any]) -> None:
+    """The per-step Foxglove messages (one object refilled per step) serialise as the same
+    messages built afresh at every step, a non-finite step included."""
+    import dataclasses
+
+    from vilcli.sim import runlog
+
+    log = written["log"]
+    k = log.K.copy()
+    k[7] = np.nan  # a step whose ellipsoids are deleted
+    log = dataclasses.replace(log, K=k, D=np.where(np.isnan(k), k, log.D))
+    stamps = runlog.stamps_ns(log.t, log.start_time_ns)
+    ok = np.all(np.isfinite(log.K), axis=(1, 2))
+    shapes = runlog._ellipsoids(log, ok)
+    got = list(runlog._visual_steps(log, stamps))
+    for i, stamp in enumerate(stamps.tolist()):
+        fresh = (
+            runlog._pose_in_frame(stamp, log.root_frame, log.x[i], log.quat[i]),
+            runlog._pose_in_frame(stamp, log.root_frame, log.x_ref[i], log.quat_ref),
+            runlog._impedance_update(log, shapes if ok[i] else (), i, stamp),
+        )
+        assert got[i] == tuple(m.SerializeToString(deterministic=True) for m in fresh)
