@@ -1,8 +1,12 @@
 """Write a simulated run as an MCAP log that Foxglove shows as a moving robot.
 
-One file, one ``mcap.writer.Writer``; ROS 2 messages are CDR-encoded by mcap-ros2-support's
-encoder, Foxglove messages are the ``foxglove_schemas_protobuf`` classes with the schemas
-``mcap_protobuf.schema.register_schema`` writes. Only published schemas are used:
+One file, one ``mcap.writer.Writer``; ROS 2 messages are CDR-encoded for every logged step
+at once (:mod:`vilcli.sim.cdr`: the bytes of mcap-ros2-support's encoder, tested), Foxglove
+messages are the ``foxglove_schemas_protobuf`` classes (one object per topic refilled at
+every step, serialised as one built afresh) with the schemas
+``mcap_protobuf.schema.register_schema`` writes. The numbers behind the messages (link
+poses, damping, ellipsoid frames) are computed for every logged step at once. Only
+published schemas are used:
 
 =================== =========================== =================================================
 topic               schema (encoding)           content
