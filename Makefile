@@ -6,6 +6,10 @@ STAMP  := $(VENV)/.installed-stamp
 VIL    := $(BIN)/vil
 export PYTHONHASHSEED := 0
 export MPLBACKEND := Agg
+# Independent stages run side by side (JOBS=1: one at a time); each stage's output is
+# printed in one piece when it ends, so the log reads as in a sequential run.
+JOBS ?= 2
+MAKEFLAGS += --jobs=$(JOBS) --output-sync=target
 
 .PHONY: install lock test test-kernels lint format bench reproduce beyond video goldens clean \
 	FORCE
@@ -159,14 +163,16 @@ $(COMPARE_FIGS) &: $(P)/run-constant.yaml $(P)/run-variable.yaml $(P)/train.yaml
 	$(VIL) compare $(P)/run-constant.yaml $(P)/run-variable.yaml --demos $(P)/train.yaml \
 		--plots $(P)/plots
 
+# In the order make starts them when a job slot is free: the longest chain first (the
+# robot's: stiffness -> simulate -> compare), the short side stages last.
 C_ALL := $(foreach a,demos train model stiffness rollout metrics,$(call artifact,$(C)/$(a))) \
 	$(C)/plots/model-field.png $(call stiff_figs,$(C),stiffness,$(C_STIFF_FIGS))
-P_ALL := $(foreach a,demos train model stiffness stiffness-normalised rollout metrics \
-		run-variable run-constant,$(call artifact,$(P)/$(a))) \
+P_ALL := $(foreach a,demos train model stiffness run-variable run-constant, \
+		$(call artifact,$(P)/$(a))) \
 	$(P)/run-variable.mcap $(P)/run-constant.mcap $(P)/plots/model-field.png \
-	$(call stiff_figs,$(P),stiffness,$(P_STIFF_FIGS)) \
-	$(call stiff_figs,$(P),stiffness-normalised,$(P_NORM_FIGS)) \
-	$(COMPARE_FIGS)
+	$(call stiff_figs,$(P),stiffness,$(P_STIFF_FIGS)) $(COMPARE_FIGS) \
+	$(foreach a,stiffness-normalised rollout metrics,$(call artifact,$(P)/$(a))) \
+	$(call stiff_figs,$(P),stiffness-normalised,$(P_NORM_FIGS))
 
 # --------------------------------------------------------------------------- beyond
 # Beyond the paper (issue 15): the constraints task lifted onto the arm
@@ -225,7 +231,7 @@ beyond: | $(STAMP)
 	$(MAKE) reproduce BEYOND=1
 
 # the report, its HTML page and the still frame of the arm, written together
-$(REPORT) &: $(C_ALL) $(P_ALL) $(if $(BEYOND),$(B_ALL))
+$(REPORT) &: $(P_ALL) $(C_ALL) $(if $(BEYOND),$(B_ALL))
 	$(VIL) report --constraints $(C) --point-to-point $(P) \
 		$(if $(wildcard $(B)/delay.yaml),--beyond $(B)) -o out/REPORT.md
 

@@ -36,6 +36,7 @@ import numpy as np
 
 from vilcli.config import check_number
 from vilcli.data.demoset import DemoSet
+from vilcli.data.savgol import savgol
 from vilcli.data.selection import parse_index_spec, select_demos
 from vilcli.errors import ConfigError, InputError
 
@@ -165,8 +166,6 @@ def _savgol(
     x: np.ndarray, window: int, order: int, deriv: int, delta: float, field: str, name: str
 ) -> np.ndarray:
     """The Savitzky-Golay filter as asked (never a smaller window or another method)."""
-    from scipy.signal import savgol_filter
-
     n = len(x)
     if window > n:
         raise ConfigError(
@@ -174,7 +173,7 @@ def _savgol(
             "a window of at most that many samples, or resample with more samples",
             field=field,
         )
-    return savgol_filter(x, window, order, deriv=deriv, delta=delta, axis=0, mode="interp")
+    return savgol(x, window, order, deriv=deriv, delta=delta)
 
 
 def _resample(
@@ -197,8 +196,6 @@ def smoothed_speed(t: np.ndarray, x: np.ndarray, window: float) -> np.ndarray:
         t: (M,) increasing times [s]; x: (M, d) positions [units].
         window: Savitzky-Golay window [s] (at least 3 samples of the grid).
     """
-    from scipy.signal import savgol_filter
-
     steps = np.diff(t)
     h = float(np.median(steps))
     n = len(t)
@@ -212,7 +209,7 @@ def smoothed_speed(t: np.ndarray, x: np.ndarray, window: float) -> np.ndarray:
     w = min(w, len(grid) if len(grid) % 2 == 1 else len(grid) - 1)
     if w < 3:
         return np.linalg.norm(_central(t, x), axis=1)
-    vg = savgol_filter(xg, w, 1, deriv=1, delta=hg, axis=0, mode="interp")
+    vg = savgol(xg, w, 1, deriv=1, delta=hg)
     speed_g = np.linalg.norm(vg, axis=1)
     return np.interp(t, grid, speed_g)
 
