@@ -72,6 +72,7 @@ from typing import IO, Any
 import numpy as np
 
 from vilcli import __version__
+from vilcli.artifacts.schemacheck import Checker, Unsupported
 from vilcli.errors import InputError, OutputError, SchemaError, WriteError
 
 #: The layout version of each artifact kind this vilcli writes (and the newest it reads).
@@ -122,13 +123,25 @@ def schema_dir() -> Path:
 
 
 @cache
+def _schemas() -> dict[str, Any]:
+    """Every JSON Schema of the folder, by ``$id``."""
+    docs = {}
+    for path in sorted(schema_dir().glob("*.schema.json")):
+        contents = json.loads(path.read_text(encoding="utf-8"))
+        docs[contents["$id"]] = contents
+    return docs
+
+
+@cache
+def _checker() -> Checker:
+    return Checker(_schemas())
+
+
+@cache
 def _registry() -> Any:
     from referencing import Registry, Resource
 
-    resources = []
-    for path in sorted(schema_dir().glob("*.schema.json")):
-        contents = json.loads(path.read_text(encoding="utf-8"))
-        resources.append((contents["$id"], Resource.from_contents(contents)))
+    resources = [(sid, Resource.from_contents(doc)) for sid, doc in _schemas().items()]
     return Registry().with_resources(resources)
 
 
@@ -145,7 +158,14 @@ def _validator(schema_id: str) -> Any:
 
 
 def validate(document: Any, schema_id: str, path: str | os.PathLike[str] | None) -> None:
-    """Validate ``document`` against the schema ``schema_id``; raise a one-line SchemaError."""
+    """Validate ``document`` against the schema ``schema_id``; raise a one-line SchemaError.
+
+    A valid document is recognised without importing ``jsonschema``
+    (:mod:`vilcli.artifacts.schemacheck`); ``jsonschema`` judges the rest and words the error.
+    """
+    with contextlib.suppress(Unsupported):
+        if _checker().conforms(document, schema_id):
+            return
     errors = sorted(_validator(schema_id).iter_errors(document), key=lambda e: list(e.path))
     if errors:
         err = errors[0]
