@@ -16,6 +16,7 @@ def drawn(monkeypatch: pytest.MonkeyPatch) -> Iterator[list[Any]]:
 
     figures: list[Any] = []
     real = save.save_png
+    monkeypatch.setenv("VIL_FIGURE_WORKERS", "1")  # a forked worker's figures stay there
 
     def keep(fig: Any, path: Any, dpi: int) -> Any:
         figures.append(fig)

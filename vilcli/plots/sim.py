@@ -235,11 +235,15 @@ def plot_sim_figures(
 ) -> list[Path]:
     """All four figures into ``out_dir``: PREFIX-error.png, -impulse.png, -stiffness.png,
     -path3d.png (with the demonstrations, if given). Returns their paths."""
+    from vilcli.plots.parallel import draw_all
+
     d = Path(out_dir)
     d.mkdir(parents=True, exist_ok=True)
-    return [
-        plot_tracking_error(runs, d / f"{prefix}-error.png"),
-        plot_impulse_response(runs, d / f"{prefix}-impulse.png"),
-        plot_stiffness_eigenvalues(runs, d / f"{prefix}-stiffness.png"),
-        plot_path_3d(runs, d / f"{prefix}-path3d.png", demos=demos),
-    ]
+    return draw_all(
+        [
+            lambda: plot_tracking_error(runs, d / f"{prefix}-error.png"),
+            lambda: plot_impulse_response(runs, d / f"{prefix}-impulse.png"),
+            lambda: plot_stiffness_eigenvalues(runs, d / f"{prefix}-stiffness.png"),
+            lambda: plot_path_3d(runs, d / f"{prefix}-path3d.png", demos=demos),
+        ]
+    )

@@ -20,6 +20,7 @@ from __future__ import annotations
 import os
 from collections.abc import Callable, Sequence
 from dataclasses import replace
+from functools import partial
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
 
@@ -735,4 +736,6 @@ def stiffness_figures(
     missing = [k for k in keys if k not in draw]
     if missing:
         raise ValueError(f"a time-indexed stiffness has no figure {', '.join(missing)}")
-    return [draw[k](folder / f"{stem}-{FIGURES[k]}.png") for k in keys]
+    from vilcli.plots.parallel import draw_all
+
+    return draw_all([partial(draw[k], folder / f"{stem}-{FIGURES[k]}.png") for k in keys])

@@ -1,0 +1,126 @@
+"""Drawing a stage's figures side by side in forked processes.
+
+A figure costs matplotlib a few tenths of a second of pure Python (text layout, ticks,
+the PNG encoder) and the figures of one stage are independent, so on a machine with a
+free core they are drawn in ``workers`` forked children: the parent imports matplotlib
+once, each child inherits it and draws every ``workers``-th figure. Each figure is drawn
+by the same code on the same inputs, so the PNG bytes do not depend on the number of
+workers (tested).
+
+``VIL_FIGURE_WORKERS`` sets the number of workers (default: 2 where ``os.fork`` exists
+and the process may use more than one CPU, else 1; ``1`` draws in this process). Only for
+drawing code that starts no threads of its own (matplotlib with the Agg canvas, numpy):
+a child of a process that ran a multi-threaded numba or OpenMP kernel must not run one.
+"""
+
+from __future__ import annotations
+
+import os
+import pickle
+import sys
+import traceback
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+#: Environment variable: how many processes draw the figures of one stage.
+WORKERS_ENV = "VIL_FIGURE_WORKERS"
+
+
+class FigureWorkerError(RuntimeError):
+    """A figure failed in a worker process (its message and traceback are carried over)."""
+
+
+def figure_workers(n_figures: int) -> int:
+    """How many processes draw ``n_figures`` figures (see the module docstring)."""
+    raw = os.environ.get(WORKERS_ENV, "").strip()
+    if raw:
+        try:
+            wanted = max(1, int(raw))
+        except ValueError:
+            wanted = 1
+    else:
+        cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1
+        wanted = 2 if cpus > 1 else 1
+    if not hasattr(os, "fork"):
+        wanted = 1
+    return max(1, min(wanted, n_figures))
+
+
+def _take(queue: int) -> int | None:
+    """The next job index from the shared queue (a pipe of one byte per job), or None."""
+    b = os.read(queue, 1)  # one-byte reads from a pipe are atomic between processes
+    return b[0] if b else None
+
+
+def _drain(jobs: Sequence[Callable[[], Path]], queue: int) -> list[tuple[int, Path]]:
+    done = []
+    while (i := _take(queue)) is not None:
+        done.append((i, jobs[i]()))
+    return done
+
+
+def _child(jobs: Sequence[Callable[[], Path]], queue: int, fd: int) -> None:
+    """Draw jobs from ``queue``, write the (index, path) pairs or the failure to ``fd``;
+    never return."""
+    code = 0
+    try:
+        out: object = _drain(jobs, queue)
+    except BaseException as exc:  # everything goes back to the parent, as raised
+        code = 1
+        out = exc
+    try:
+        try:
+            data = pickle.dumps(out)
+        except Exception:  # an exception that does not pickle: its text
+            data = pickle.dumps(FigureWorkerError(f"{out!r}\n{traceback.format_exc()}"))
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+    finally:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+
+
+def draw_all(jobs: Sequence[Callable[[], Path]]) -> list[Path]:
+    """Run the figure ``jobs`` (each draws one figure, returns its path); return the paths
+    in the order of ``jobs``. Each process takes the next job when it is free (put the
+    costliest first). A failure in any of them is raised here once all ended."""
+    workers = figure_workers(len(jobs))
+    if workers <= 1 or len(jobs) > 255:
+        return [job() for job in jobs]
+    import matplotlib.backends.backend_agg  # imported once, inherited by the workers
+    import matplotlib.figure  # noqa: F401
+
+    queue, feed = os.pipe()
+    os.write(feed, bytes(range(len(jobs))))
+    os.close(feed)  # the queue ends once it is read empty
+    sys.stdout.flush()  # a child must not write what the parent had buffered
+    sys.stderr.flush()
+    children = []
+    for _ in range(1, workers):
+        rd, wr = os.pipe()
+        pid = os.fork()
+        if pid == 0:
+            os.close(rd)
+            _child(jobs, queue, wr)
+        os.close(wr)
+        children.append((pid, rd))
+    results: dict[int, Path] = {}
+    failure: BaseException | None = None
+    try:
+        results.update(_drain(jobs, queue))
+    except BaseException as exc:
+        failure = exc
+    for pid, rd in children:
+        with os.fdopen(rd, "rb") as fh:
+            data = fh.read()
+        os.waitpid(pid, 0)
+        got = pickle.loads(data) if data else FigureWorkerError("a figure worker died")
+        if isinstance(got, BaseException):
+            failure = failure or got
+        else:
+            results.update(got)
+    os.close(queue)
+    if failure is not None:
+        raise failure
+    return [results[i] for i in range(len(jobs))]
