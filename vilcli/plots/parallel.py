@@ -2,15 +2,18 @@
 
 A figure costs matplotlib a few tenths of a second of pure Python (text layout, ticks,
 the PNG encoder) and the figures of one stage are independent, so on a machine with a
-free core they are drawn in ``workers`` forked children: the parent imports matplotlib
-once, each child inherits it and draws every ``workers``-th figure. Each figure is drawn
-by the same code on the same inputs, so the PNG bytes do not depend on the number of
-workers (tested).
+free core they are drawn by ``workers`` processes: the parent imports matplotlib once and
+forks, each process takes the next figure from a shared queue when it is free. Each figure
+is drawn by the same code on the same inputs, so the PNG bytes do not depend on the number
+of workers (tested). :func:`in_background` runs one other job (the report's still frame)
+the same way while the parent goes on.
 
 ``VIL_FIGURE_WORKERS`` sets the number of workers (default: 2 where ``os.fork`` exists
 and the process may use more than one CPU, else 1; ``1`` draws in this process). Only for
-drawing code that starts no threads of its own (matplotlib with the Agg canvas, numpy):
-a child of a process that ran a multi-threaded numba or OpenMP kernel must not run one.
+code that starts no threads of its own (matplotlib with the Agg canvas, numpy, a MuJoCo
+offscreen frame): a child of a process that ran a multi-threaded numba or OpenMP kernel
+must not run one (numba kernels without ``parallel=True``, called from Python threads that
+have ended, are fine).
 """
 
 from __future__ import annotations
@@ -20,7 +23,11 @@ import pickle
 import sys
 import traceback
 from collections.abc import Callable, Sequence
+from functools import partial
 from pathlib import Path
+from typing import TypeVar
+
+T = TypeVar("T")
 
 #: Environment variable: how many processes draw the figures of one stage.
 WORKERS_ENV = "VIL_FIGURE_WORKERS"
@@ -59,26 +66,41 @@ def _drain(jobs: Sequence[Callable[[], Path]], queue: int) -> list[tuple[int, Pa
     return done
 
 
-def _child(jobs: Sequence[Callable[[], Path]], queue: int, fd: int) -> None:
-    """Draw jobs from ``queue``, write the (index, path) pairs or the failure to ``fd``;
-    never return."""
+def _fork(work: Callable[[], object]) -> tuple[int, int]:
+    """Run ``work`` in a forked child; return (pid, the read end of its result pipe). The
+    child writes its result, or the exception it raised, pickled; then exits."""
+    sys.stdout.flush()  # a child must not write what the parent had buffered
+    sys.stderr.flush()
+    rd, wr = os.pipe()
+    pid = os.fork()
+    if pid != 0:
+        os.close(wr)
+        return pid, rd
+    os.close(rd)  # the child from here on: never return
     code = 0
     try:
-        out: object = _drain(jobs, queue)
+        out: object = work()
     except BaseException as exc:  # everything goes back to the parent, as raised
-        code = 1
-        out = exc
+        code, out = 1, exc
     try:
         try:
             data = pickle.dumps(out)
-        except Exception:  # an exception that does not pickle: its text
+        except Exception:  # something that does not pickle: its text
             data = pickle.dumps(FigureWorkerError(f"{out!r}\n{traceback.format_exc()}"))
-        with os.fdopen(fd, "wb") as fh:
+        with os.fdopen(wr, "wb") as fh:
             fh.write(data)
     finally:
         sys.stdout.flush()
         sys.stderr.flush()
         os._exit(code)
+
+
+def _collect(pid: int, rd: int) -> object:
+    """Wait for the child ``pid``; its result, or the exception it raised (returned)."""
+    with os.fdopen(rd, "rb") as fh:
+        data = fh.read()
+    os.waitpid(pid, 0)
+    return pickle.loads(data) if data else FigureWorkerError("a worker process died")
 
 
 def draw_all(jobs: Sequence[Callable[[], Path]]) -> list[Path]:
@@ -94,17 +116,7 @@ def draw_all(jobs: Sequence[Callable[[], Path]]) -> list[Path]:
     queue, feed = os.pipe()
     os.write(feed, bytes(range(len(jobs))))
     os.close(feed)  # the queue ends once it is read empty
-    sys.stdout.flush()  # a child must not write what the parent had buffered
-    sys.stderr.flush()
-    children = []
-    for _ in range(1, workers):
-        rd, wr = os.pipe()
-        pid = os.fork()
-        if pid == 0:
-            os.close(rd)
-            _child(jobs, queue, wr)
-        os.close(wr)
-        children.append((pid, rd))
+    children = [_fork(partial(_drain, jobs, queue)) for _ in range(1, workers)]
     results: dict[int, Path] = {}
     failure: BaseException | None = None
     try:
@@ -112,15 +124,31 @@ def draw_all(jobs: Sequence[Callable[[], Path]]) -> list[Path]:
     except BaseException as exc:
         failure = exc
     for pid, rd in children:
-        with os.fdopen(rd, "rb") as fh:
-            data = fh.read()
-        os.waitpid(pid, 0)
-        got = pickle.loads(data) if data else FigureWorkerError("a figure worker died")
+        got = _collect(pid, rd)
         if isinstance(got, BaseException):
             failure = failure or got
         else:
-            results.update(got)
+            results.update(got)  # type: ignore[call-overload]
     os.close(queue)
     if failure is not None:
         raise failure
     return [results[i] for i in range(len(jobs))]
+
+
+def in_background(work: Callable[[], T]) -> Callable[[], T]:
+    """Start ``work`` in a forked child (one worker: here, when asked); return the call
+    that waits for it and returns its result or raises its exception."""
+    if figure_workers(2) <= 1:
+        return work
+    pid, rd = _fork(work)
+    done: list[object] = []
+
+    def result() -> T:
+        if not done:
+            done.append(_collect(pid, rd))
+        got = done[0]
+        if isinstance(got, BaseException):
+            raise got
+        return got  # type: ignore[return-value]
+
+    return result
