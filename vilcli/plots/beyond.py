@@ -26,7 +26,9 @@ _STYLE = {
 
 def _png(fig: Any) -> bytes:
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=_DPI, metadata={"Software": None})
+    from vilcli.plots.save import PNG_OPTIONS
+
+    fig.savefig(buf, format="png", dpi=_DPI, metadata={"Software": None}, pil_kwargs=PNG_OPTIONS)
     return buf.getvalue()
 
 
