@@ -24,6 +24,11 @@ if TYPE_CHECKING:
     from vilcli.ds.model import DSModel
 
 
+#: Panel side [in] from which ``plot_model`` draws its streamlines at full density (the
+#: 2-D panels are larger; the short sides of the 3-D projections get fewer lines).
+_FULL_DENSITY_IN = 4.0
+
+
 def _ellipse_points(mean: np.ndarray, cov: np.ndarray, n: int = 60) -> np.ndarray:
     """(n, 2) points of the 1-standard-deviation ellipse of a 2-D Gaussian."""
     lam, vec = np.linalg.eigh(0.5 * (cov + cov.T))
@@ -52,6 +57,10 @@ class PlaneStyle:
         legend: add a legend.
         labels: label the axes with coordinate names and units.
         demo_style: matplotlib line properties of the demonstrations (over the defaults).
+        full_density_in: with a value, a panel side shorter than this many inches gets
+            proportionally fewer streamlines across it (the lines keep the spacing they
+            have on a panel of that size instead of crowding a small one; the cost of
+            ``streamplot`` falls with it); None: ``density`` on every side.
     """
 
     grid: int = 80
@@ -60,6 +69,7 @@ class PlaneStyle:
     legend: bool = True
     labels: bool = True
     demo_style: Mapping[str, Any] | None = None
+    full_density_in: float | None = None
 
 
 def draw_plane(
@@ -131,7 +141,13 @@ def _streamlines(
     f = model.velocity(q)
     u = f[:, i].reshape(mesh1.shape)
     v = f[:, j].reshape(mesh1.shape)
-    ax.streamplot(g1, g2, u, v, density=style.density, color="0.6", linewidth=0.6, arrowsize=0.7)
+    density: float | tuple[float, float] = style.density
+    if style.full_density_in is not None:
+        fw, fh = ax.figure.get_size_inches()
+        pos = ax.get_position()
+        sides = (pos.width * fw, pos.height * fh)
+        density = tuple(style.density * min(1.0, s / style.full_density_in) for s in sides)
+    ax.streamplot(g1, g2, u, v, density=density, color="0.6", linewidth=0.6, arrowsize=0.7)
     ax.plot([], [], color="0.6", lw=0.8, label="learned DS (streamlines)")
 
 
@@ -171,7 +187,8 @@ def plot_model(
     for plane in layout.planes:
         box = np.array([[lo[plane.h], hi[plane.h]], [lo[plane.v], hi[plane.v]]])
         draw_plane(plane.ax, model, demos, (plane.h, plane.v),
-                   style=PlaneStyle(grid=grid, legend=False, labels=False), box=box)  # fmt: skip
+                   style=PlaneStyle(grid=grid, legend=False, labels=False,
+                                    full_density_in=_FULL_DENSITY_IN), box=box)  # fmt: skip
         for n, r in enumerate(rolls):
             plane.ax.plot(r[:, plane.h], r[:, plane.v], color="C1", lw=1.3, ls="--",
                           label="rollouts of the DS (dt = 0.01 s)" if n == 0 else None)  # fmt: skip
