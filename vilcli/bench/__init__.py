@@ -2,7 +2,7 @@
 
 Each benchmark is one module with one function that prints its figures and returns them:
 
-    startup      ``vil --help`` in fresh processes          (:mod:`vilcli.bench.startup`)
+    startup      a fresh process: --help, light stages      (:mod:`vilcli.bench.startup`)
     ingest       ingest + preprocess of the 30 LASA shapes  (:mod:`vilcli.bench.ingest`)
     stiffness    K(x), D(x): one point and 10^6 points      (:mod:`vilcli.bench.stiffness`)
     simulate     the paper's 22 s run at 1 kHz              (:mod:`vilcli.bench.simulate`)
@@ -39,7 +39,10 @@ class BenchOptions:
 
 #: name -> (module, one-line description); the module's ``run(options)`` runs it.
 BENCHMARKS: dict[str, tuple[str, str]] = {
-    "startup": ("vilcli.bench.startup", "vil --help in fresh processes"),
+    "startup": (
+        "vilcli.bench.startup",
+        "a fresh vil process (--help, ingest, preprocess) against bare import numpy",
+    ),
     "ingest": ("vilcli.bench.ingest", "ingest + preprocess of the 30 LASA shapes"),
     "stiffness": ("vilcli.bench.stiffness", "K(x), D(x) at one point and at 10^6 points"),
     "simulate": ("vilcli.bench.simulate", "the paper's 22 s run at 1 kHz"),
