@@ -9,7 +9,9 @@ of workers (tested). :func:`in_background` runs one other job (the report's stil
 the same way while the parent goes on.
 
 ``VIL_FIGURE_WORKERS`` sets the number of workers (default: 2 where ``os.fork`` exists
-and the process may use more than one CPU, else 1; ``1`` draws in this process). Only for
+and a CPU is idle when the drawing starts, else 1: a second process costs some CPU of its
+own, a few tenths of a second, which buys nothing when every core is busy, e.g. with
+``make reproduce`` running another stage beside this one; ``1`` draws in this process). Only for
 code that starts no threads of its own (matplotlib with the Agg canvas, numpy, a MuJoCo
 offscreen frame): a child of a process that ran a multi-threaded numba or OpenMP kernel
 must not run one (numba kernels without ``parallel=True``, called from Python threads that
@@ -46,11 +48,23 @@ def figure_workers(n_figures: int) -> int:
         except ValueError:
             wanted = 1
     else:
-        cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1
-        wanted = 2 if cpus > 1 else 1
+        wanted = 2 if _idle_cpus() >= 1 else 1
     if not hasattr(os, "fork"):
         wanted = 1
     return max(1, min(wanted, n_figures))
+
+
+def _idle_cpus() -> int:
+    """CPUs this process may use that no runnable task holds now (Linux: the running count
+    of ``/proc/loadavg``, this process included); elsewhere every usable CPU but one."""
+    cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    cpus = cpus or 1
+    try:
+        with open("/proc/loadavg", encoding="ascii") as fh:
+            running = int(fh.read().split()[3].split("/")[0])
+    except (OSError, ValueError, IndexError):
+        return cpus - 1
+    return cpus - running
 
 
 def _take(queue: int) -> int | None:
