@@ -6,6 +6,9 @@ STAMP  := $(VENV)/.installed-stamp
 VIL    := $(BIN)/vil
 export PYTHONHASHSEED := 0
 export MPLBACKEND := Agg
+# Every stage is a fresh interpreter: let the first one that imports a module cache its
+# bytecode for the others (an environment that forbids it recompiles vilcli in each stage).
+export PYTHONDONTWRITEBYTECODE :=
 # Independent stages run side by side (JOBS=1: one at a time); each stage's output is
 # printed in one piece when it ends, so the log reads as in a sequential run.
 JOBS ?= 2
