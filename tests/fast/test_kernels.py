@@ -146,12 +146,12 @@ def test_stiffness_compiled_vs_python(params: object, k: int, d: int) -> None:
         near = field.mu_x[rng.integers(0, k, 40)] + rng.normal(0.0, scale, (40, d))
         far = 1e3 * scale * rng.normal(0.0, 1.0, (5, d))
         pts = field.attractor + np.vstack([near, far])
-        fp = field.packed()
+        fp = field.vector()
         s_max = field.params.s_max
         for x in pts:
             kc, dc = np.empty((d, d)), np.empty((d, d))
             kp, dp = np.empty((d, d)), np.empty((d, d))
-            kern.field_kd_at(x, plain(fp), kc, dc)
+            kern.field_kd_at(x, fp, kc, dc)
             src.field_kd_at(x, fp, kp, dp)
             np.testing.assert_allclose(kc, kp, rtol=0, atol=RTOL * s_max)
             np.testing.assert_allclose(dc, dp, rtol=0, atol=RTOL * 2.0 * np.sqrt(s_max))

@@ -90,13 +90,12 @@ def _warm(k: Kernels) -> None:
     ds = lay.plain(lay.DSParams(z(1, 3), z(1, 3, 3), z(1), z(1, 3, 3), z(3)))
     load(k.ds_velocity_at, z(3), ds, z(3))
     load(k.ds_euler, z(3), 0.001, ds, lay.plain(lay.DSWork(z(3), z(1))), z(1, 6))
-    curve = lay.MapParams(*([1.0] * len(lay.MapParams._fields)))
-    field = lay.FieldParams(z(1, 3), z(1, 3, 3), z(1), z(1, 3, 3), curve)
-    load(k.field_kd_at, z(3), lay.plain(field), z(3, 3), z(3, 3))
+    field = z(lay.FIELD_HEAD + lay.FIELD_ROW3)
+    load(k.field_kd_at, z(3), field, z(3, 3), z(3, 3))
     link = lay.MjLink(0, 0, 0, 0, 0, 0, 0, 0)
     buf = lay.StepBuffers(z(7), z(7), z(7), z(1), z(16), z(7), z(6, 7), z(6, 7))
     ctl = lay.ControlParams(z(7, 22), z(3, 7), 0, z(2, 3, 3), field)
-    scratch = lay.StepScratch(z(2, 3, 3), z(3), z(1), z(3, 3), z(7), z(6), z(6), z(6), z(6, 6))
+    scratch = lay.StepScratch(z(2, 3, 3), z(7), z(6), z(6), z(6), z(6, 6))
     log = lay.RunLog(z(2, 22), z(1, 13), z(1, 3, 3), z(1, 16))
     warnings = np.zeros((8, 2), dtype=np.int32)[:, 1]  # (data.warning.number: strided)
     ints = np.zeros(4, dtype=np.int64)
@@ -108,10 +107,11 @@ def _warm(k: Kernels) -> None:
 #: helpers compiled into the entry points (LLVM inlines them). Not ``inline="always"``:
 #: numba's IR inliner miscompiled callers here whose variables share the callee's names.
 _HELPERS = (
-    "as_ds", "as_curve", "as_field", "as_control", "weights", "ds_velocity",
-    "stiffness_of_raw", "s_and_g", "field_sigma", "kd2", "isolated_eig3", "eigvec3", "kd3",
-    "secant3", "field_kd", "chol_factor", "chol_solve", "step_stiffness", "null_space_z",
-    "impedance_torque", "state_row", "control_step", "check_step", "end_block",
+    "as_ds", "as_control", "weights", "ds_velocity", "curve_of", "stiffness_of_raw",
+    "s_and_g", "logit3", "sigma3", "logit2", "sigma2", "kd2", "isolated_eig3", "eigvec3",
+    "kd3", "secant3", "secant_sum", "put_sym2", "put_sym3", "field_kd", "chol_factor",
+    "chol_solve", "step_stiffness", "null_space_z", "impedance_torque", "state_row",
+    "control_step", "check_step", "end_block",
 )  # fmt: skip
 
 
@@ -127,6 +127,7 @@ def _compiled() -> Kernels | None:
     for name in _HELPERS:
         register_jitable(getattr(src, name))
     _register_mujoco_calls(src)
+    _register_unowned(src)
     jit = numba.njit(cache=True)
     entries = Kernels(
         ds_velocity_at=jit(src.ds_velocity_at),
@@ -165,6 +166,37 @@ def _drop_stale_cache(entries: Kernels) -> None:
             stamp.write_text(digest.hexdigest())
     except (AttributeError, OSError):  # numba's internals moved, or a read-only cache
         pass
+
+
+def _register_unowned(src: Any) -> None:
+    """``kernels.unowned``: the array's view with a null owner (``meminfo``), so that
+    passing it to a function LLVM did not inline costs no atomic reference count."""
+    from numba.core import types
+    from numba.extending import intrinsic, overload
+
+    @intrinsic
+    def view_without_owner(typingctx, arr):
+        if not isinstance(arr, types.Array):
+            return None
+
+        def codegen(context, builder, signature, args):
+            ty = signature.args[0]
+            ary = context.make_array(ty)(context, builder, value=args[0])
+            out = context.make_array(ty)(context, builder)
+            context.populate_array(
+                out, data=ary.data, shape=ary.shape, strides=ary.strides,
+                itemsize=ary.itemsize, meminfo=None, parent=None,
+            )  # fmt: skip
+            return out._getvalue()
+
+        return arr(arr), codegen
+
+    @overload(src.unowned)
+    def _unowned(a: Any) -> Any:
+        def impl(a: Any) -> Any:
+            return view_without_owner(a)  # type: ignore[call-arg]
+
+        return impl
 
 
 # --------------------------------------------------------------------------- MuJoCo calls
@@ -394,6 +426,26 @@ def load(entry: Any, *args: Any) -> Any:
         pass
     entry.compile(sig)  # a cache miss: compile (and cache) as usual
     return entry
+
+
+def entry_point(entry: Any, *args: Any) -> Any:
+    """The machine code of ``entry`` for the types of ``args``, as its Python wrapper.
+
+    Calling it skips numba's dispatch (finding the types of the arguments and the matching
+    compilation: about 0.3 us of a one-point call), and so checks nothing: the caller must
+    pass arrays of exactly the dtypes, dimensions and layouts of ``args`` (their values and
+    sizes may differ). ``entry`` itself (loaded, :func:`load`) when that wrapper cannot be
+    found, or when ``entry`` is the Python function.
+    """
+    fn = load(entry, *args)
+    try:
+        from numba import typeof
+        from numba.core.typing.typeof import Purpose
+
+        sig = tuple(typeof(a, Purpose.argument) for a in args)
+        return fn.overloads[sig].entry_point
+    except (AttributeError, KeyError, ImportError):
+        return fn
 
 
 @contextlib.contextmanager

@@ -33,10 +33,15 @@ from typing import Any
 import numpy as np
 
 from vilcli.fast.layouts import (
+    FIELD_CURVE,
+    FIELD_D,
+    FIELD_HEAD,
+    FIELD_KA,
+    FIELD_ROW2,
+    FIELD_ROW3,
     ControlParams,
     DSParams,
     DSWork,
-    FieldParams,
     LoopChecks,
     MapParams,
     MjLink,
@@ -51,6 +56,14 @@ from vilcli.fast.layouts import (
 #: exactly isotropic component that dominates a point leaves off-diagonals ~1e-120).
 ISO_TOL = 2.0**-52
 
+#: A mixture component whose log-weight is this far below the largest one adds nothing to
+#: Sigma_x(x) in the field's kernels: its w < 1e-130 is below the round-off of the sum of
+#: the w (>= 1), and w^2 Sigma_k < 1e-260 Sigma_k is far below that of Sigma_x's entries.
+#: (exp of arguments below about -708 takes libm's slow path and underflows to subnormals,
+#: whose arithmetic is slower still: skipping them halved the cost of eq. 7 far from the
+#: data.)
+LOG_W_FLOOR = -300.0
+
 #: mju_cholFactor's minimum diagonal, used for Lambda^-1 = J M^-1 J^T (6x6).
 CHOL_MINDIAG = 1e-12
 
@@ -61,19 +74,9 @@ def as_ds(t: Any) -> DSParams:
     return DSParams(*t)
 
 
-def as_curve(t: Any) -> MapParams:
-    """A :class:`MapParams` from itself or its plain tuple."""
-    return MapParams(*t)
-
-
-def as_field(t: Any) -> FieldParams:
-    """A :class:`FieldParams` from itself or its plain tuple (curve last)."""
-    return FieldParams(t[0], t[1], t[2], t[3], as_curve(t[4]))
-
-
 def as_control(t: Any) -> ControlParams:
-    """A :class:`ControlParams` from itself or its plain tuple (field last)."""
-    return ControlParams(t[0], t[1], t[2], t[3], as_field(t[4]))
+    """A :class:`ControlParams` from itself or its plain tuple."""
+    return ControlParams(t[0], t[1], t[2], t[3], t[4])
 
 
 # =========================================================================== Gaussians
@@ -161,6 +164,26 @@ def ds_euler(x0: Any, dt: float, params: Any, work: Any, out: Any) -> None:
 
 
 # =========================================================================== stiffness
+# The field's kernels read its flat vector (``vilcli.fast.layouts.field_vector``): the
+# header [d, Ka, the MapParams numbers], then one row per component. Everything per point
+# works on float scalars and tuples of them: no array is made or sliced per point, and the
+# entry points pass the vector on as an unowned view (:func:`unowned`), so that the helpers
+# LLVM does not inline cost no reference counting (an atomic on a count the threads share).
+def unowned(a: Any) -> Any:
+    """``a`` itself (compiled: a view without an owner, whose passing costs no reference
+    counting; valid while ``a`` is, i.e. within the call that made it)."""
+    return a
+
+
+def curve_of(fv: Any) -> MapParams:
+    """The sigma -> s map of a field vector (its header's MapParams numbers)."""
+    o = FIELD_CURVE
+    return MapParams(
+        fv[o], fv[o + 1], fv[o + 2], fv[o + 3], fv[o + 4],
+        fv[o + 5], fv[o + 6], fv[o + 7], fv[o + 8], fv[o + 9],
+    )  # fmt: skip
+
+
 def stiffness_of_raw(sig_raw: float, m: MapParams) -> float:
     """s(rescale(sigma_raw)) [N/m] (eq. 10-11 after the rescaling) of one raw sigma [m]."""
     sig = m.sigma_min + (sig_raw - m.raw_lo) * m.slope
@@ -168,7 +191,9 @@ def stiffness_of_raw(sig_raw: float, m: MapParams) -> float:
         return m.s_max
     if sig > m.soft_above:
         return m.s_min
-    s = m.s_min + m.p1 * (1.0 - math.tanh(m.gain * (sig - m.c)))
+    # 1 - tanh(u) = 2 / (1 + exp(2 u)): one exp instead of tanh (twice its cost), and
+    # without the cancellation of 1 - tanh(u) for large u
+    s = m.s_min + m.p1 * (2.0 / (1.0 + math.exp(2.0 * m.gain * (sig - m.c))))
     if s > m.s_max:
         return m.s_max
     if s < m.s_min:
@@ -185,36 +210,93 @@ def s_and_g(lam: float, m: MapParams) -> tuple[float, float]:
     return s, 2.0 * math.sqrt(s)
 
 
-def field_sigma(x: Any, f: FieldParams, w: Any, sig: Any) -> None:
-    """sig (d, d) = Sigma_x(x) = sum_k h_k(x)^2 Sigma_k (eq. 7) [m^2]; w: (Ka,) scratch."""
-    total = weights(x, f.mu, f.chol_inv, f.log_c, w)
-    cov = f.cov
-    d = x.shape[0]
-    for i in range(d):
-        for j in range(i, d):
-            sig[i, j] = 0.0
-    for k in range(cov.shape[0]):
-        w2 = w[k] * w[k]
-        for i in range(d):
-            for j in range(i, d):
-                sig[i, j] += w2 * cov[k, i, j]
-    inv = 1.0 / (total * total)
-    for i in range(d):
-        for j in range(i, d):
-            sig[i, j] *= inv
-            sig[j, i] = sig[i, j]
+def logit3(x0: float, x1: float, x2: float, fv: Any, o: int) -> float:
+    """log pi_k - log det L_k - |L_k^-1 (x - mu_k)|^2 / 2 of the 3-D row at fv[o:]."""
+    y0 = x0 - fv[o]
+    y1 = x1 - fv[o + 1]
+    y2 = x2 - fv[o + 2]
+    z0 = fv[o + 3] * y0
+    z1 = fv[o + 4] * y0 + fv[o + 5] * y1
+    z2 = fv[o + 6] * y0 + fv[o + 7] * y1 + fv[o + 8] * y2
+    return fv[o + 9] - 0.5 * (z0 * z0 + z1 * z1 + z2 * z2)
 
 
-def kd2(sig: Any, m: MapParams, k_out: Any, d_out: Any) -> None:
-    """K, D (2, 2) of a 2x2 Sigma: eigenvalues mid +- hypot((a - c) / 2, b), then a secant.
+def sigma3(x0: float, x1: float, x2: float, fv: Any) -> tuple[float, ...]:
+    """Sigma_x(x) = sum_k h_k(x)^2 Sigma_k (eq. 7) [m^2] at x (3-D) [m], as its upper
+    triangle (s00, s01, s02, s11, s12, s22).
 
+    h_k by log-sum-exp: a first pass finds the largest logit, a second recomputes each
+    (the same numbers) and adds exp(logit - top) and its square; a component below
+    ``LOG_W_FLOOR`` adds nothing (its w < 1e-130 does not change the sum of the w, its
+    w^2 Sigma_k is below 1e-260 Sigma_k; and exp of an underflowing argument is slow).
+    """
+    ka = int(fv[FIELD_KA])
+    top = -math.inf
+    for k in range(ka):
+        lg = logit3(x0, x1, x2, fv, FIELD_HEAD + FIELD_ROW3 * k)
+        if lg > top:
+            top = lg
+    tot = 0.0
+    s00 = s01 = s02 = s11 = s12 = s22 = 0.0
+    for k in range(ka):
+        o = FIELD_HEAD + FIELD_ROW3 * k
+        t = logit3(x0, x1, x2, fv, o) - top
+        if t > LOG_W_FLOOR:
+            w = 1.0 if t == 0.0 else math.exp(t)  # (the largest: exp(0) = 1 exactly)
+            tot += w
+            w2 = w * w
+            s00 += w2 * fv[o + 10]
+            s01 += w2 * fv[o + 11]
+            s02 += w2 * fv[o + 12]
+            s11 += w2 * fv[o + 13]
+            s12 += w2 * fv[o + 14]
+            s22 += w2 * fv[o + 15]
+    inv = 1.0 / (tot * tot)
+    return (s00 * inv, s01 * inv, s02 * inv, s11 * inv, s12 * inv, s22 * inv)
+
+
+def sigma2(x0: float, x1: float, fv: Any) -> tuple[float, float, float]:
+    """Sigma_x(x) (eq. 7) at x (2-D) as (s00, s01, s11); as :func:`sigma3`."""
+    ka = int(fv[FIELD_KA])
+    top = -math.inf
+    for k in range(ka):
+        lg = logit2(x0, x1, fv, FIELD_HEAD + FIELD_ROW2 * k)
+        if lg > top:
+            top = lg
+    tot = 0.0
+    s00 = s01 = s11 = 0.0
+    for k in range(ka):
+        o = FIELD_HEAD + FIELD_ROW2 * k
+        t = logit2(x0, x1, fv, o) - top
+        if t > LOG_W_FLOOR:
+            w = 1.0 if t == 0.0 else math.exp(t)  # (the largest: exp(0) = 1 exactly)
+            tot += w
+            w2 = w * w
+            s00 += w2 * fv[o + 6]
+            s01 += w2 * fv[o + 7]
+            s11 += w2 * fv[o + 8]
+    inv = 1.0 / (tot * tot)
+    return (s00 * inv, s01 * inv, s11 * inv)
+
+
+def logit2(x0: float, x1: float, fv: Any, o: int) -> float:
+    """The logit of :func:`logit3` for the 2-D row at fv[o:]."""
+    y0 = x0 - fv[o]
+    y1 = x1 - fv[o + 1]
+    z0 = fv[o + 2] * y0
+    z1 = fv[o + 3] * y0 + fv[o + 4] * y1
+    return fv[o + 5] - 0.5 * (z0 * z0 + z1 * z1)
+
+
+def kd2(sig: Any, m: MapParams) -> tuple[Any, Any]:
+    """K, D of a 2x2 Sigma (s00, s01, s11), each as (x00, x01, x11).
+
+    Eigenvalues mid +- hypot((a - c) / 2, b), then a secant:
     K = s_b I + q (Sigma - lam_b I), q = (s_a - s_b) / (lam_a - lam_b) (0 when the two
     eigenvalues coincide to round-off, ``ISO_TOL``): exact at both eigenvalues, exactly
     symmetric.
     """
-    a = sig[0, 0]
-    b = sig[0, 1]
-    c = sig[1, 1]
+    a, b, c = sig
     mid = 0.5 * (a + c)
     h = math.hypot(0.5 * (a - c), b)
     lam_a = mid + h
@@ -228,27 +310,21 @@ def kd2(sig: Any, m: MapParams, k_out: Any, d_out: Any) -> None:
         qg = (g_a - g_b) * ih
     al = s_b - qs * lam_b
     ag = g_b - qg * lam_b
-    k_out[0, 0] = al + qs * a
-    k_out[0, 1] = k_out[1, 0] = qs * b
-    k_out[1, 1] = al + qs * c
-    d_out[0, 0] = ag + qg * a
-    d_out[0, 1] = d_out[1, 0] = qg * b
-    d_out[1, 1] = ag + qg * c
+    return (al + qs * a, qs * b, al + qs * c), (ag + qg * a, qg * b, ag + qg * c)
 
 
 def isolated_eig3(sig: Any) -> tuple[float, float, float]:
-    """(lam_iso, spread, trace) of a symmetric 3x3: the eigenvalue best separated from the
-    other two (its gap is at least half the spread), by the trigonometric formula.
+    """(lam_iso, spread, trace) of a symmetric 3x3 (s00, s01, s02, s11, s12, s22): the
+    eigenvalue best separated from the other two (its gap is at least half the spread).
 
-    spread <= 0 means Sigma is isotropic to round-off (the square root of the spread at
-    most ``ISO_TOL`` times the mean eigenvalue; lam_iso is then the mean).
+    Trigonometric formula: lambda = q + 2 p cos(phi + 2 pi j / 3), phi = acos(r) / 3; the
+    largest (j = 0) is the isolated one when r >= 0, the smallest (j = 1) when r < 0
+    (the difference of the two gaps is 6 p cos(phi + pi / 3)), so one cosine of
+    acos(|r|) / 3 gives it. spread <= 0 means Sigma is isotropic to round-off (the
+    square root of the spread at most ``ISO_TOL`` times the mean eigenvalue; lam_iso is
+    then the mean).
     """
-    a = sig[0, 0]
-    b = sig[1, 1]
-    c = sig[2, 2]
-    d = sig[0, 1]
-    e = sig[0, 2]
-    f = sig[1, 2]
+    a, d, e, b, f, c = sig
     tr = a + b + c
     q = tr / 3.0
     aq = a - q
@@ -261,31 +337,23 @@ def isolated_eig3(sig: Any) -> tuple[float, float, float]:
         return q, 0.0, tr
     det = aq * (bq * cq - ff) - d * (d * cq - f * e) + e * (d * f - bq * e)
     r = 0.5 * det / (pp * pr)
-    if r < -1.0:
-        r = -1.0
-    elif r > 1.0:
-        r = 1.0
-    phi = math.acos(r) / 3.0
-    lam_hi = q + 2.0 * pr * math.cos(phi)
-    lam_lo = q + 2.0 * pr * math.cos(phi + 2.0 * math.pi / 3.0)
-    lam_mid = tr - lam_hi - lam_lo
-    if lam_hi - lam_mid >= lam_mid - lam_lo:
-        return lam_hi, pp, tr
-    return lam_lo, pp, tr
+    u = min(abs(r), 1.0)
+    step = 2.0 * pr * math.cos(math.acos(u) / 3.0)
+    if r >= 0.0:
+        return q + step, pp, tr
+    return q - step, pp, tr
 
 
 def eigvec3(sig: Any, lam: float) -> tuple[float, float, float]:
-    """Unit eigenvector of a symmetric 3x3 for its isolated eigenvalue lam.
+    """Unit eigenvector of a symmetric 3x3 (upper triangle) for its isolated eigenvalue.
 
     The column of adj(Sigma - lam I) = mu_a mu_b v v' with the largest diagonal entry
     (the largest cross product of two rows of Sigma - lam I).
     """
-    d = sig[0, 1]
-    e = sig[0, 2]
-    f = sig[1, 2]
-    r00 = sig[0, 0] - lam
-    r11 = sig[1, 1] - lam
-    r22 = sig[2, 2] - lam
+    s00, d, e, s11, f, s22 = sig
+    r00 = s00 - lam
+    r11 = s11 - lam
+    r22 = s22 - lam
     j00 = r11 * r22 - f * f
     j11 = r00 * r22 - e * e
     j22 = r00 * r11 - d * d
@@ -305,8 +373,9 @@ def eigvec3(sig: Any, lam: float) -> tuple[float, float, float]:
     return 1.0, 0.0, 0.0  # round-off level spread: any direction will do
 
 
-def kd3(sig: Any, m: MapParams, k_out: Any, d_out: Any) -> None:
-    """K, D (3, 3) of a 3x3 Sigma with one eigenvector and a secant on the other pair.
+def kd3(sig: Any, m: MapParams) -> tuple[Any, Any]:
+    """K, D of a 3x3 Sigma (upper triangle), each as its upper triangle, with one
+    eigenvector and a secant on the other pair.
 
     1. the isolated eigenvalue (:func:`isolated_eig3`) and its unit eigenvector v
        (:func:`eigvec3`), lambda_v = v' Sigma v;
@@ -321,48 +390,31 @@ def kd3(sig: Any, m: MapParams, k_out: Any, d_out: Any) -> None:
     iso, spread, tr = isolated_eig3(sig)
     if spread <= 0.0:  # isotropic to round-off
         s, g = s_and_g(iso, m)
-        for i in range(3):
-            for j in range(3):
-                k_out[i, j] = 0.0
-                d_out[i, j] = 0.0
-            k_out[i, i] = s
-            d_out[i, i] = g
-        return
+        return (s, 0.0, 0.0, s, 0.0, s), (g, 0.0, 0.0, g, 0.0, g)
+    a, d, e, b, f, c = sig
     v0, v1, v2 = eigvec3(sig, iso)
-    p00 = v0 * v0
-    p01 = v0 * v1
-    p02 = v0 * v2
-    p11 = v1 * v1
-    p12 = v1 * v2
-    p22 = v2 * v2
-    lam_v = (
-        sig[0, 0] * p00
-        + sig[1, 1] * p11
-        + sig[2, 2] * p22
-        + 2.0 * (sig[0, 1] * p01 + sig[0, 2] * p02 + sig[1, 2] * p12)
-    )
+    vv = (v0 * v0, v0 * v1, v0 * v2, v1 * v1, v1 * v2, v2 * v2)
+    p00, p01, p02, p11, p12, p22 = vv
+    lam_v = a * p00 + b * p11 + c * p22 + 2.0 * (d * p01 + e * p02 + f * p12)
     mid = 0.5 * (tr - lam_v)
     dv = lam_v - mid
-    n00 = sig[0, 0] - mid - dv * p00
-    n11 = sig[1, 1] - mid - dv * p11
-    n22 = sig[2, 2] - mid - dv * p22
-    n01 = sig[0, 1] - dv * p01
-    n02 = sig[0, 2] - dv * p02
-    n12 = sig[1, 2] - dv * p12
+    n00 = a - mid - dv * p00
+    n11 = b - mid - dv * p11
+    n22 = c - mid - dv * p22
+    n01 = d - dv * p01
+    n02 = e - dv * p02
+    n12 = f - dv * p12
     h = math.sqrt(0.5 * (n00 * n00 + n11 * n11 + n22 * n22) + n01 * n01 + n02 * n02 + n12 * n12)
-    vv = (p00, p01, p02, p11, p12, p22)
-    secant3(sig, vv, lam_v, mid, h, m, k_out, d_out)
+    return secant3(sig, vv, lam_v, mid, h, m)
 
 
-def secant3(
-    sig: Any, vv: Any, lam_v: float, mid: float, h: float, m: MapParams, k_out: Any, d_out: Any
-) -> None:
+def secant3(sig: Any, vv: Any, lam_v: float, mid: float, h: float, m: MapParams) -> tuple[Any, Any]:
     """K = s_b I + (s_v - s_b) v v' + q (Sigma - lambda_b I - (lambda_v - lambda_b) v v').
 
     q = (s_a - s_b) / (lambda_a - lambda_b) (0 when the pair is degenerate), lambda_a,b =
-    mid +- h; D likewise with 2 sqrt(s). vv: (p00, p01, p02, p11, p12, p22) of v v'.
+    mid +- h; D likewise with 2 sqrt(s). sig and vv: upper triangles of Sigma and v v';
+    returns those of K and D.
     """
-    p00, p01, p02, p11, p12, p22 = vv
     lam_a = mid + h
     lam_b = mid - h
     s_v, g_v = s_and_g(lam_v, m)
@@ -373,55 +425,74 @@ def secant3(
         ih = 0.5 / h
         qs = (s_a - s_b) * ih
         qg = (g_a - g_b) * ih
-    al = s_b - qs * lam_b
-    be = s_v - s_b - qs * (lam_v - lam_b)
-    ag = g_b - qg * lam_b
-    bg = g_v - g_b - qg * (lam_v - lam_b)
-    k_out[0, 0] = al + be * p00 + qs * sig[0, 0]
-    k_out[1, 1] = al + be * p11 + qs * sig[1, 1]
-    k_out[2, 2] = al + be * p22 + qs * sig[2, 2]
-    k_out[0, 1] = k_out[1, 0] = be * p01 + qs * sig[0, 1]
-    k_out[0, 2] = k_out[2, 0] = be * p02 + qs * sig[0, 2]
-    k_out[1, 2] = k_out[2, 1] = be * p12 + qs * sig[1, 2]
-    d_out[0, 0] = ag + bg * p00 + qg * sig[0, 0]
-    d_out[1, 1] = ag + bg * p11 + qg * sig[1, 1]
-    d_out[2, 2] = ag + bg * p22 + qg * sig[2, 2]
-    d_out[0, 1] = d_out[1, 0] = bg * p01 + qg * sig[0, 1]
-    d_out[0, 2] = d_out[2, 0] = bg * p02 + qg * sig[0, 2]
-    d_out[1, 2] = d_out[2, 1] = bg * p12 + qg * sig[1, 2]
+    k_mat = secant_sum(sig, vv, s_b - qs * lam_b, s_v - s_b - qs * (lam_v - lam_b), qs)
+    d_mat = secant_sum(sig, vv, g_b - qg * lam_b, g_v - g_b - qg * (lam_v - lam_b), qg)
+    return k_mat, d_mat
 
 
-def field_kd(x: Any, f: FieldParams, w: Any, sig: Any, k_out: Any, d_out: Any) -> None:
-    """K(x) [N/m] and D(x) [N s/m] (d, d) at one position x (d,) [m], d = 2 or 3.
+def secant_sum(sig: Any, vv: Any, al: float, be: float, q: float) -> tuple[float, ...]:
+    """al I + be v v' + q Sigma, upper triangles in and out."""
+    s00, s01, s02, s11, s12, s22 = sig
+    p00, p01, p02, p11, p12, p22 = vv
+    return (
+        al + be * p00 + q * s00, be * p01 + q * s01, be * p02 + q * s02,
+        al + be * p11 + q * s11, be * p12 + q * s12, al + be * p22 + q * s22,
+    )  # fmt: skip
 
-    w: (Ka,) and sig: (d, d) scratch (sig receives Sigma_x(x)).
+
+def put_sym2(out: Any, tri: Any) -> None:
+    """out (2, 2) = the symmetric matrix of upper triangle tri (x00, x01, x11)."""
+    out[0, 0] = tri[0]
+    out[0, 1] = out[1, 0] = tri[1]
+    out[1, 1] = tri[2]
+
+
+def put_sym3(out: Any, tri: Any) -> None:
+    """out (3, 3) = the symmetric matrix of upper triangle tri (x00, x01, x02, x11, ...)."""
+    out[0, 0] = tri[0]
+    out[0, 1] = out[1, 0] = tri[1]
+    out[0, 2] = out[2, 0] = tri[2]
+    out[1, 1] = tri[3]
+    out[1, 2] = out[2, 1] = tri[4]
+    out[2, 2] = tri[5]
+
+
+def field_kd(x: Any, fv: Any, m: MapParams, k_out: Any, d_out: Any) -> None:
+    """K(x) [N/m] and D(x) [N s/m] (d, d) at one position x (>= d entries) [m], d = 2 or 3.
+
+    fv: the field vector (d is its header's), m: :func:`curve_of` it.
     """
-    field_sigma(x, f, w, sig)
-    if x.shape[0] == 2:
-        kd2(sig, f.curve, k_out, d_out)
+    if fv[FIELD_D] == 2.0:
+        k2, d2 = kd2(sigma2(x[0], x[1], fv), m)
+        put_sym2(k_out, k2)
+        put_sym2(d_out, d2)
     else:
-        kd3(sig, f.curve, k_out, d_out)
+        k3, d3 = kd3(sigma3(x[0], x[1], x[2], fv), m)
+        put_sym3(k_out, k3)
+        put_sym3(d_out, d3)
 
 
 def field_kd_at(x: Any, field: Any, k_out: Any, d_out: Any) -> None:
-    """Entry: K(x), D(x) (d, d) at one position x (d,) [m]; field: a :class:`FieldParams`."""
-    f = as_field(field)
-    d = x.shape[0]
-    field_kd(x, f, np.empty(f.log_c.shape[0]), np.empty((d, d)), k_out, d_out)
+    """Entry: K(x), D(x) (d, d) at one position x (d,) [m]; field: the field vector."""
+    if x.shape[0] != int(field[FIELD_D]):
+        raise ValueError("x does not have the field's dimension")
+    fv = unowned(field)
+    field_kd(unowned(x), fv, curve_of(fv), unowned(k_out), unowned(d_out))
 
 
 def field_kd_block(xs: Any, field: Any, first: int, end: int, k_out: Any, d_out: Any) -> None:
     """Entry: K, D (P, d, d) at the points first .. end - 1 of xs (P, d) [m].
 
-    The same arithmetic per point as :func:`field_kd_at`, with one set of scratch arrays;
-    compiled without the GIL, so that threads can share the points.
+    The same arithmetic per point as :func:`field_kd_at`, whatever the block; compiled
+    without the GIL, so that threads can share the points.
     """
-    f = as_field(field)
-    d = xs.shape[1]
-    w = np.empty(f.log_c.shape[0])
-    sig = np.empty((d, d))
+    if xs.shape[1] != int(field[FIELD_D]):
+        raise ValueError("xs does not have the field's dimension")
+    fv = unowned(field)
+    m = curve_of(fv)
+    pts, ks, ds = unowned(xs), unowned(k_out), unowned(d_out)
     for p in range(first, end):
-        field_kd(xs[p], f, w, sig, k_out[p], d_out[p])
+        field_kd(pts[p], fv, m, ks[p], ds[p])
 
 
 # =========================================================================== controller
@@ -465,7 +536,7 @@ def chol_solve(low: Any, b: Any, out: Any) -> None:
 
 def step_stiffness(sens: Any, ref: Any, ctl: ControlParams, s: StepScratch) -> None:
     """s.kd = K, D of this step: ``ctl.kd`` (mode 0) or the field at x (1) / x_d (2)."""
-    kd, at = s.kd, s.at
+    kd = s.kd
     if ctl.mode == 0:
         given = ctl.kd
         for i in range(3):
@@ -473,10 +544,8 @@ def step_stiffness(sens: Any, ref: Any, ctl: ControlParams, s: StepScratch) -> N
                 kd[0, i, j] = given[0, i, j]
                 kd[1, i, j] = given[1, i, j]
         return
-    src_at = ref if ctl.mode == 2 else sens
-    for i in range(3):
-        at[i] = src_at[i]
-    field_kd(at, ctl.field, s.w, s.sig, kd[0], kd[1])
+    fv = ctl.field
+    field_kd(ref if ctl.mode == 2 else sens, fv, curve_of(fv), kd[0], kd[1])
 
 
 def null_space_z(buf: StepBuffers, s: StepScratch) -> None:

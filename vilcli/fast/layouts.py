@@ -94,6 +94,37 @@ class FieldParams(NamedTuple):
     curve: MapParams
 
 
+#: The field vector: a :class:`FieldParams` as one flat float64 array, what the field's
+#: kernels read (one array is the cheapest argument to pass from Python into compiled code,
+#: and costs no reference counting per point). Built by :func:`field_vector`:
+#:
+#: - ``[FIELD_D]`` d (2.0 or 3.0), ``[FIELD_KA]`` Ka, ``[FIELD_CURVE : FIELD_CURVE + 10]``
+#:   the :class:`MapParams` numbers in their order;
+#: - from ``FIELD_HEAD`` on, one row per component, ``FIELD_ROW2`` (d = 2) or ``FIELD_ROW3``
+#:   (d = 3) numbers: mu (d) [m], the lower triangle of L^-1 row by row (L00, L10, L11,
+#:   L20, L21, L22) [1/m], log_c, the upper triangle of Sigma row by row (S00, S01, S02,
+#:   S11, S12, S22) [m^2].
+FIELD_D = 0
+FIELD_KA = 1
+FIELD_CURVE = 2
+FIELD_HEAD = FIELD_CURVE + len(MapParams._fields)
+FIELD_ROW2 = 2 + 3 + 1 + 3
+FIELD_ROW3 = 3 + 6 + 1 + 6
+
+
+def field_vector(p: FieldParams) -> np.ndarray:
+    """The field vector of ``p`` (d = 2 or 3; see ``FIELD_HEAD``), a fresh writeable array."""
+    ka, d = p.mu.shape
+    if d not in (2, 3):
+        raise ValueError(f"the field vector is for d = 2 or 3, got d = {d}")
+    low, up = np.tril_indices(d), np.triu_indices(d)
+    rows = np.hstack(
+        [p.mu, p.chol_inv[:, low[0], low[1]], p.log_c[:, None], p.cov[:, up[0], up[1]]]
+    )
+    head = np.array([float(d), float(ka), *p.curve], dtype=np.float64)
+    return np.concatenate([head, rows.reshape(-1)]).astype(np.float64)
+
+
 class ControlParams(NamedTuple):
     """The torque law's constants (``vilcli.sim.controller``).
 
@@ -104,14 +135,15 @@ class ControlParams(NamedTuple):
             2 ``field`` at the reference x_d.
         kd: (2, 3, 3) K [N/m] and D [N s/m] for mode 0 (rewritten by the caller per step
             when they come from a Python callable).
-        field: the stiffness field for modes 1 and 2 (zero components otherwise).
+        field: the field vector (``FIELD_HEAD``) of the stiffness field for modes 1 and 2
+            (d = 3; zero components otherwise).
     """
 
     gn: np.ndarray
     grot: np.ndarray
     mode: int
     kd: np.ndarray
-    field: FieldParams
+    field: np.ndarray
 
 
 class StepBuffers(NamedTuple):
@@ -145,17 +177,12 @@ class StepScratch(NamedTuple):
 
     Attributes:
         kd: (2, 3, 3) K [N/m] and D [N s/m] of the step.
-        at: (3,) the position K, D are evaluated at [m].
-        w: (max(Ka, 1),) the field's responsibilities; sig: (3, 3) Sigma_x [m^2].
         tau0: (nv,) the posture torque tau_0 [N m].
         y: (6,) J M^-1 tau_0; z: (6,) Lambda J M^-1 tau_0; wz: (6,) W - z.
         lam: (6, 6) J M^-1 J^T, then its Cholesky factor.
     """
 
     kd: np.ndarray
-    at: np.ndarray
-    w: np.ndarray
-    sig: np.ndarray
     tau0: np.ndarray
     y: np.ndarray
     z: np.ndarray

@@ -48,8 +48,8 @@ import numpy as np
 
 from vilcli.errors import InputError
 from vilcli.fast import kernels as src
-from vilcli.fast.jit import kernels, load
-from vilcli.fast.layouts import FieldParams, f64, plain
+from vilcli.fast.jit import entry_point, kernels, load
+from vilcli.fast.layouts import FieldParams, f64, field_vector
 from vilcli.impedance.mapping import (
     StiffnessParams,
     rescale_sigma,
@@ -248,7 +248,7 @@ class StiffnessField:
             "cov_flat": cov[active].reshape(active.size, d * d),
         }
         object.__setattr__(self, "_pre", pre)
-        pre["plain"] = plain(self.packed()) if d in (2, 3) else None
+        pre["vector"] = field_vector(self.packed()) if d in (2, 3) else None
         object.__setattr__(self, "_at", self._first_at)
 
     def __reduce__(self) -> tuple[Any, ...]:
@@ -378,7 +378,7 @@ class StiffnessField:
             return ev.K.copy(), ev.D.copy()
         shape = (pts.shape[0], self.d, self.d)
         k_out, d_out = np.empty(shape), np.empty(shape)
-        fp = self._pre["plain"]
+        fp = self._pre["vector"]
         kern = kernels()
         if kern is None:
             src.field_kd_block(pts, fp, 0, len(pts), k_out, d_out)
@@ -415,33 +415,39 @@ class StiffnessField:
 
     def _make_at(self) -> Callable[[Any], tuple[np.ndarray, np.ndarray]]:
         d = self.d
-        asarray, empty, f8 = np.asarray, np.empty, np.float64
+        asarray, empty = np.asarray, np.empty
         if d not in (2, 3):
 
             def at_general(x: Any) -> tuple[np.ndarray, np.ndarray]:
-                ev = self.evaluate(asarray(x, dtype=f8).reshape(1, d))
+                ev = self.evaluate(asarray(x, dtype=np.float64).reshape(1, d))
                 return ev.K[0].copy(), ev.D[0].copy()
 
             return at_general
         kern = kernels()
-        fp = self.packed() if kern is None else self._pre["plain"]
+        fp = self._pre["vector"]
+        shape, strides = (d, d), (8,)
         if kern is None:
             fn: Callable[..., None] = src.field_kd_at
-        else:
-            x0 = np.array(self._pre["mu"][0])
-            fn = load(kern.field_kd_at, x0, fp, empty((d, d)), empty((d, d)))
-
-        ndarray = np.ndarray
+        else:  # the compiled wrapper itself: at() passes exactly its argument types
+            fn = entry_point(kern.field_kd_at, np.zeros(d), fp, empty(shape), empty(shape))
+        ndarray, f8 = np.ndarray, np.dtype(np.float64)
 
         def at(x: Any) -> tuple[np.ndarray, np.ndarray]:
-            if type(x) is not ndarray or x.dtype != f8:
-                x = asarray(x, dtype=f8)
-            k_out = empty((d, d))
-            d_out = empty((d, d))
-            fn(x, fp, k_out, d_out)
+            if type(x) is not ndarray or x.dtype is not f8 or x.strides != strides:
+                x = np.ascontiguousarray(x, dtype=f8).reshape(d)  # (not a contiguous 1-D)
+            k_out = empty(shape)
+            d_out = empty(shape)
+            fn(x, fp, k_out, d_out)  # (raises ValueError unless x.shape == (d,))
             return k_out, d_out
 
         return at
+
+    def vector(self) -> np.ndarray:
+        """The field as the kernels' flat vector (``vilcli.fast.layouts.field_vector`` of
+        :meth:`packed`), d = 2 or 3; a fresh writeable array."""
+        if self.d not in (2, 3):
+            raise ValueError(f"the field vector is for d = 2 or 3, got d = {self.d}")
+        return self._pre["vector"].copy()
 
     def packed(self) -> FieldParams:
         """The field in the kernels' layout (:class:`vilcli.fast.layouts.FieldParams`).

@@ -43,9 +43,10 @@ import numpy as np
 from vilcli.fast import kernels as src
 from vilcli.fast.jit import kernels, load
 from vilcli.fast.layouts import (
+    FIELD_D,
+    FIELD_HEAD,
+    FIELD_KA,
     ControlParams,
-    FieldParams,
-    MapParams,
     StepBuffers,
     StepScratch,
     plain,
@@ -288,9 +289,9 @@ class CartesianImpedanceController:
         return self._params
 
     def _make_params(self) -> ControlParams:
-        field = _packed_field(self.stiffness)
+        field = _field_vector(self.stiffness)
         kd = np.zeros((2, 3, 3))
-        if field.log_c.shape[0] > 0:
+        if field[FIELD_KA] > 0:
             mode = 1 if self.evaluate_at == "current" else 2
         else:
             mode = 0
@@ -321,12 +322,8 @@ class CartesianImpedanceController:
     def step_scratch(self) -> StepScratch:
         """Fresh work arrays for one control step (see ``StepScratch``)."""
         nv = self.model.nv
-        ka = max(1, int(self._params.field.log_c.shape[0]))
         return StepScratch(
             kd=np.zeros((2, 3, 3)),
-            at=np.zeros(3),
-            w=np.zeros(ka),
-            sig=np.zeros((3, 3)),
             tau0=np.zeros(nv),
             y=np.zeros(6),
             z=np.zeros(6),
@@ -369,18 +366,13 @@ class CartesianImpedanceController:
         return torque
 
 
-def _packed_field(stiffness: StiffnessFn) -> FieldParams:
-    """The kernels' layout of ``stiffness`` when it is a 3-D field's ``at``, else empty.
-
-    With zero components the kernel takes K, D as given (``ControlParams.kd``).
-    """
+def _field_vector(stiffness: StiffnessFn) -> np.ndarray:
+    """The field vector (``vilcli.fast.layouts.FIELD_HEAD``) of ``stiffness`` when it is a
+    3-D field's ``at``, else one of zero components (the kernel then takes K, D as given,
+    ``ControlParams.kd``)."""
     owner = getattr(stiffness, "__self__", None)
     if isinstance(owner, StiffnessField) and owner.d == 3 and stiffness == owner.at:
-        return owner.packed()
-    return FieldParams(
-        mu=np.zeros((0, 3)),
-        chol_inv=np.zeros((0, 3, 3)),
-        log_c=np.zeros(0),
-        cov=np.zeros((0, 3, 3)),
-        curve=MapParams(*([0.0] * len(MapParams._fields))),
-    )
+        return owner.vector()
+    empty = np.zeros(FIELD_HEAD)
+    empty[FIELD_D] = 3.0
+    return empty
