@@ -413,12 +413,16 @@ def test_invalid_points() -> None:
         field.sigma_x(np.array([[0.0, np.nan, 0.0]]))
 
 
-def test_bench_runs_and_prints_the_ratios() -> None:
+def test_bench_runs_and_prints_the_targets_and_ratios() -> None:
     lines: list[str] = []
-    res = bench_stiffness(points=3000, calls=2000, out=lines.append)
-    names = ("at_d{}_us", "evaluate_one_d{}_us", "kd_d{}_s", "evaluate_d{}_s", "agree_d{}")
+    res = bench_stiffness(points=3000, calls=2000, repeats=2, out=lines.append)
+    names = (
+        "at_d{}_us", "at_d{}_best_us", "evaluate_one_d{}_us", "kd_d{}_s", "kd_d{}_best_s",
+        "kd_d{}_cpu_s", "evaluate_d{}_us_per_point", "agree_d{}",
+    )  # fmt: skip
     assert set(res) == {name.format(d) for d in (2, 3) for name in names}
-    assert len(lines) == 2 and all("ratio" in line for line in lines)
+    assert len(lines) == 4 and all("ratio" in line and "target" in line for line in lines)
+    assert all(("met" in line) != ("missed" in line) for line in lines)
     assert max(res["agree_d2"], res["agree_d3"]) <= 1e-12
     # generous bound (the target is < 2 us); catches an accidental slow path, not noise
     assert res["at_d3_us"] < 200.0
@@ -529,3 +533,68 @@ def test_kd_on_other_dimensions_uses_evaluate() -> None:
     ev = field.evaluate(pts)
     np.testing.assert_array_equal(k_mat, ev.K)
     np.testing.assert_array_equal(d_mat, ev.D)
+
+
+#: Spectra (relative to a base variance) with repeated and near-repeated eigenvalues.
+_PATTERNS = {
+    2: [(1.0, 1.0), (1.0, 1.0 + 1e-8), (1.0, 1.0 + 1e-12), (1.0, 3.0)],
+    3: [
+        (1.0, 1.0, 1.0),  # isotropic
+        (1.0, 1.0, 2.5),  # two equal, below
+        (0.4, 1.0, 1.0),  # two equal, above
+        (1.0, 1.0 + 1e-8, 2.5),  # gaps of 1e-8 relative
+        (0.4, 1.0, 1.0 + 1e-8),
+        (1.0, 1.0 + 1e-8, 1.0 + 2e-8),
+        (1.0, 1.0 + 1e-13, 1.0 + 3e-13),  # round-off level spread
+        (0.3, 1.0, 3.0),  # well separated
+    ],
+}
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    d=st.sampled_from([2, 3]),
+    pattern=st.integers(0, 7),
+    base=st.sampled_from([0.0009, 0.01, 0.09]),  # sigma 0.03, 0.1, 0.3 m: each branch
+    seed=st.integers(0, 2**31 - 1),
+    params=st.sampled_from([PAPER, MID]),
+)
+def test_kd_agrees_with_eigh_on_repeated_and_near_repeated_spectra(
+    d: int, pattern: int, base: float, seed: int, params: StiffnessParams
+) -> None:
+    """One component with Sigma = R diag(lambda) R^T (any rotation R): isotropic, two equal
+    eigenvalues, gaps of 1e-8 and 1e-13 relative; kd() and at() against numpy's eigh to
+    1e-12 of s_max, for d = 2 and 3. (h = 1 everywhere: only the decomposition and the
+    map of eq. 8-11 are compared.) The raw range 0.05 .. 0.2 m puts the (near-)repeated
+    sigmas inside a branch of eq. 10: a pair 1e-8 apart that straddles one of its jumps
+    makes K itself ill-conditioned (jump x eps / gap, in any eigen-decomposition)."""
+    spectra = _PATTERNS[d]
+    lam = base * np.array(spectra[pattern % len(spectra)])
+    rng = np.random.default_rng(seed)
+    r = _rotation(rng, d)
+    cov = (r * lam) @ r.T
+    cov = 0.5 * (cov + cov.T)
+    prm = params.with_raw_range(0.05, 0.2)
+    field = StiffnessField(np.ones(1), np.zeros((1, d)), cov[None], np.zeros(d), prm)
+    _assert_kd_agrees(field, rng.normal(0.0, 0.3, (3, d)))
+
+
+@pytest.mark.parametrize("d", [2, 3])
+def test_kd_bytes_do_not_depend_on_the_threads(d: int) -> None:
+    """kd() shares a large batch between threads; one thread over all the points (the
+    compiled kernel called once) gives the same bytes."""
+    from vilcli.fast.jit import kernels
+    from vilcli.impedance.field import KD_MIN_BLOCK
+
+    kern = kernels()
+    if kern is None:
+        pytest.skip("no compiled kernels")
+    field = random_field(11 + d, d, 3, MID)
+    rng = np.random.default_rng(d)
+    pts = field.attractor + rng.normal(0.0, 0.5, (3 * KD_MIN_BLOCK + 5, d))
+    k_many, d_many = field.kd(pts)
+    k_one, d_one = np.empty_like(k_many), np.empty_like(d_many)
+    kern.field_kd_block(pts, field.vector(), 0, len(pts), k_one, d_one)
+    assert k_many.tobytes() == k_one.tobytes() and d_many.tobytes() == d_one.tobytes()
+    k_again, d_again = field.kd(pts)
+    assert k_again.tobytes() == k_many.tobytes() and d_again.tobytes() == d_many.tobytes()
