@@ -17,7 +17,9 @@ slowly but with the same arithmetic. They are:
 
 The entry points (the functions named above) take the layouts of :mod:`vilcli.fast.layouts`,
 as those NamedTuples or as their plain tuples (cheaper to pass into numba), and rebuild the
-named form with the ``as_*`` helpers. Everything else is a helper that numba inlines.
+named form with the ``as_*`` helpers; the stiffness field is one flat array (the field
+vector, ``vilcli.fast.layouts.field_vector``). Everything else is a helper compiled into
+the entry points (LLVM inlines the small ones).
 
 The numpy batch paths (``DSModel.velocity``, ``StiffnessField.evaluate`` with
 ``numpy.linalg.eigh``) compute the same formulae vectorised; the tests check the kernels

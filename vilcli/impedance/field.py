@@ -21,11 +21,13 @@ Evaluation paths, all giving the same K and D (to 1e-12 relative, tested):
   s, K, D). The reference path, and what the learning stage stores.
 - :meth:`StiffnessField.kd`: K and D only at many points, for d = 2 and d = 3, with the
   compiled kernel ``vilcli.fast.kernels.field_kd_block`` (closed-form symmetric
-  eigen-decomposition, in threads over blocks of points), many times faster than
-  ``evaluate``.
+  eigen-decomposition, in threads over blocks of points; the same arithmetic per point
+  whatever the blocks, so the same bytes with any number of threads), some ten times
+  faster than ``evaluate``.
 - :meth:`StiffnessField.at`: one point, for a controller's inner loop: the same kernel
-  (``field_kd_at``), about a microsecond plus the call from Python. The simulation runs it
-  inside its compiled loop on :meth:`StiffnessField.packed`.
+  (``field_kd_at``), called through its compiled wrapper (a microsecond or two from
+  Python). The simulation runs it inside its compiled loop on :meth:`StiffnessField.vector`
+  (the field as one flat array, ``vilcli.fast.layouts.field_vector``).
 
 ``vil bench stiffness`` prints the three. Without numba (or with ``VIL_NO_JIT=1``) ``at``
 and ``kd`` run the same kernels as Python, slowly.
@@ -348,7 +350,8 @@ class StiffnessField:
 
         Returns:
             A :class:`StiffnessEval` with every intermediate. 10^6 points in 3-D take
-            about 3 s (most of it in the batched ``numpy.linalg.eigh``).
+            a few seconds (most of it in the batched ``numpy.linalg.eigh``); :meth:`kd`
+            gives K and D alone much faster.
         """
         return map_sigma(self.sigma_x(x), self.params)
 
