@@ -932,7 +932,9 @@ class Problem:
         """(primary objective, total, gradient of the total)."""
         k = self.layout.k
         if self.method == "seds-likelihood":
-            primary, grad = likelihood_objective(theta, self.layout, self.data)
+            from vilcli.ds.seds_residual import likelihood_objective_residual
+
+            primary, grad = likelihood_objective_residual(theta, self.layout, self.data)
             total = primary
         else:
             primary, grad = mse_objective(theta, self.layout, self.data)
@@ -989,12 +991,13 @@ class Problem:
 
     def hessian(self, theta: np.ndarray) -> np.ndarray:
         """(n, n) Hessian of the total (see :mod:`vilcli.ds.seds_hessian`)."""
-        from vilcli.ds.seds_hessian import composite_hessian, likelihood_hessian, mse_hessian
+        from vilcli.ds.seds_hessian import composite_hessian, mse_hessian
+        from vilcli.ds.seds_residual import likelihood_hessian_residual
 
         k = self.layout.k
         with np.errstate(over="ignore", invalid="ignore", under="ignore", divide="ignore"):
             if self.method == "seds-likelihood":
-                hess = likelihood_hessian(theta, self.layout, self.data)
+                hess = likelihood_hessian_residual(theta, self.layout, self.data)
             elif self.likelihood_weight > 0:
                 hess = composite_hessian(theta, self.layout, self.data, self.likelihood_weight)
             else:
