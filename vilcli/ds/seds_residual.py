@@ -96,6 +96,11 @@ def _own_grads(
     return np.hstack([s_pe, g_l, g_b, g_s.reshape(k, -1), g_c])
 
 
+def _wsum(w: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """(K, d, d) ``sum_i w_ki u_ki v_ki^T`` for weights w (K, M) and u, v (K or 1, M, d)."""
+    return np.matmul(np.swapaxes(u * w[:, :, None], 1, 2), v)
+
+
 def likelihood_objective_residual(
     theta: np.ndarray, layout: Layout, data: TrainingData
 ) -> tuple[float, np.ndarray]:
@@ -112,9 +117,9 @@ def likelihood_objective_residual(
         dec,
         s0,
         np.einsum("km,kma->ka", w, res.pe),
-        np.einsum("km,kma,kmb->kab", w, res.pe, res.pe),
-        np.einsum("km,kma,mb->kab", w, res.pr, data.x),
-        np.einsum("km,kma,kmb->kab", w, res.pr, res.pr),
+        _wsum(w, res.pe, res.pe),
+        _wsum(w, res.pr, data.x[None]),
+        _wsum(w, res.pr, res.pr),
     )
     return -float(np.mean(lse)), np.concatenate([g_w, _from_local_blocks(own, layout)])
 
@@ -124,27 +129,44 @@ def _from_local_blocks(own: np.ndarray, layout: Layout) -> np.ndarray:
     return _from_local(np.zeros(0), own, replace(layout, k=own.shape[0]))
 
 
-def _tri_rows(g: np.ndarray, mat: np.ndarray, log_diag: bool) -> np.ndarray:
-    """Per-sample version of ``_mat_grad_to_tri``: g (K, M, d, d), mat (K, d, d) -> (K, M, t)."""
-    rows, cols, diag = _tri_index(g.shape[-1])
-    out = g[:, :, rows, cols]
-    if log_diag:
-        out[:, :, diag] = out[:, :, diag] * mat[:, None, rows[diag], cols[diag]]
+def _outer_tri(u: np.ndarray, w: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    """Entries (rows, cols) of the outer products ``u w^T`` of (..., d) arrays: (..., t)."""
+    return u[..., rows] * w[..., cols]
+
+
+def _factor_rows(
+    p: np.ndarray,
+    fac: np.ndarray,
+    prec: np.ndarray,
+    rows: np.ndarray,
+    cols: np.ndarray,
+    diag: np.ndarray,
+) -> np.ndarray:
+    """Per-sample ``(p p^T - P) F`` at the lower-triangular entries, log-diagonal scaled:
+    the gradient of q w.r.t. the entries of a factor F (``Sigma = F F^T + eps I``) for
+    ``p = P e`` (K, M, d)."""
+    out = _outer_tri(p, np.matmul(p, fac), rows, cols) - np.matmul(prec, fac)[:, None, rows, cols]
+    out[:, :, diag] = out[:, :, diag] * fac[:, None, rows[diag], cols[diag]]
     return out
 
 
 def sample_gradients(dec: _Decoded, res: _Residuals, x: np.ndarray) -> np.ndarray:
-    """(K, M, n_loc) gradients of q_ki w.r.t. component k's own coordinates."""
+    """(K, M, n_loc) gradients of q_ki w.r.t. component k's own coordinates.
+
+    ``dq/dmu = P_x e``, ``dq/dL = (P_x e e^T P_x - P_x) L``, ``dq/dA = P_c r x^T`` (chained to
+    B and S as :func:`vilcli.ds.seds._a_grads`), ``dq/dC = (P_c r r^T P_c - P_c) C``; every
+    outer product formed at the entries needed only.
+    """
     assert dec.c is not None and dec.prec_c is not None
+    rows, cols, diag = _tri_index(x.shape[1])
     srows, scols = _strict_index(x.shape[1])
-    g_covx = np.einsum("kma,kmb->kmab", res.pe, res.pe) - dec.prec_x[:, None]  # 2 dq/dSigma
-    g_l = _tri_rows(np.matmul(g_covx, dec.lx[:, None]), dec.lx, log_diag=True)
-    g_a = np.einsum("kma,mb->kmab", res.pr, x)
-    g_bm = -np.matmul(g_a + np.swapaxes(g_a, 2, 3), dec.b[:, None])
-    g_b = _tri_rows(g_bm, dec.b, log_diag=False)
-    g_s = (g_a - np.swapaxes(g_a, 2, 3))[:, :, srows, scols]
-    g_covc = np.einsum("kma,kmb->kmab", res.pr, res.pr) - dec.prec_c[:, None]
-    g_c = _tri_rows(np.matmul(g_covc, dec.c[:, None]), dec.c, log_diag=True)
+    g_l = _factor_rows(res.pe, dec.lx, dec.prec_x, rows, cols, diag)
+    g_c = _factor_rows(res.pr, dec.c, dec.prec_c, rows, cols, diag)
+    # -(G + G^T) B with G = pr x^T: -(pr (x^T B) + x (pr^T B))
+    xb = np.matmul(x[None, :, :], dec.b)
+    prb = np.matmul(res.pr, dec.b)
+    g_b = -(_outer_tri(res.pr, xb, rows, cols) + _outer_tri(x[None], prb, rows, cols))
+    g_s = res.pr[..., srows] * x[None, :, scols] - res.pr[..., scols] * x[None, :, srows]
     return np.concatenate([res.pe, g_l, g_b, g_s, g_c], axis=2)
 
 
@@ -175,10 +197,10 @@ def _moments(res: _Residuals, gamma: np.ndarray, x: np.ndarray) -> _Moments:
     return _Moments(
         s0=gamma.sum(axis=1),
         se=np.einsum("km,kma->ka", gamma, res.e),
-        see=np.einsum("km,kma,kmb->kab", gamma, res.e, res.e),
-        sxx=np.einsum("km,ma,mb->kab", gamma, x, x),
-        srx=np.einsum("km,kma,mb->kab", gamma, res.r, x),
-        srr=np.einsum("km,kma,kmb->kab", gamma, res.r, res.r),
+        see=_wsum(gamma, res.e, res.e),
+        sxx=_wsum(gamma, np.broadcast_to(x, res.e.shape), x[None]),
+        srx=_wsum(gamma, res.r, x[None]),
+        srr=_wsum(gamma, res.r, res.r),
     )
 
 
