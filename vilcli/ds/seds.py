@@ -27,7 +27,12 @@ Objectives (both normalised by the sample count M, gradients derived by hand):
 
 What is minimised (:class:`Problem`) adds a gauge penalty on the logits and a small interior
 barrier on the priors and covariance factors, so that the optimum is an isolated point
-(why: :mod:`vilcli.ds.seds_hessian` and the fit's docstring).
+(why: :mod:`vilcli.ds.seds_hessian` and the fit's docstring). For ``seds-likelihood`` the
+problem evaluates the objective, gradient and Hessian from residuals
+(:mod:`vilcli.ds.seds_residual`): the quadratic-feature form below loses up to ten digits
+where a component fits its samples exactly, too many for the barrier's curvature; the
+feature form stays in use for the likelihood term of ``seds-mse`` (weight 0.1, where it was
+measured accurate enough; :func:`likelihood_objective` is also the reference in tests).
 
 The optimiser is a trust-region Newton method with the exact Hessian
 (:func:`optimise`). The initial point comes from an EM fit on ``[x; xdot]``:
