@@ -681,11 +681,16 @@ def _print_lasa(
             f"{s['optimiser_converged']}/{s['n_fits']}; fit time median "
             f"{s['median_fit_time_s']:.2f} s, max {s['max_fit_time_s']:.2f} s"
         )
+    _print_lasa_plain(plain)
+
+
+def _print_lasa_plain(plain: Sequence[PlainTiming]) -> None:
     for pt in plain:
         print(
             f"plain SLSQP (numerical gradients) on {pt.shape}, K={pt.K}: {pt.plain_s:.2f} s vs "
             f"{pt.ours_s:.2f} s ({pt.ratio:.1f}x); objective {pt.plain_objective:.6f} vs "
-            f"{pt.ours_objective:.6f}"
+            f"{pt.ours_objective:.6f}",
+            flush=True,
         )
 
 
@@ -743,12 +748,13 @@ def bench_lasa(
             _figure_task(job)
     wall = time.perf_counter() - t_start
     cpu = _cpu_seconds() - cpu_start
-    plain = time_plain(plain_shapes) if plain_shapes else []
     rows = [r for r, _ in results]
-    write_lasa_csv(out / "lasa.csv", rows)
+    write_lasa_csv(out / "lasa.csv", rows)  # before the (slow) plain baseline
     summary = lasa_summary(rows)
+    _print_lasa(len(names), len(tasks), wall, jobs, summary, [], cpu)
+    plain = time_plain(plain_shapes) if plain_shapes else []
+    _print_lasa_plain(plain)
     write_lasa_markdown(out / "lasa.md", rows, summary, wall, plain, jobs, cpu)
-    _print_lasa(len(names), len(tasks), wall, jobs, summary, plain, cpu)
     print(f"wrote {out / 'lasa.csv'}, {out / 'lasa.md'}")
     return summary
 
