@@ -5,17 +5,17 @@ the PNG encoder) and the figures of one stage are independent, so on a machine w
 free core they are drawn by ``workers`` processes: the parent imports matplotlib once and
 forks, each process takes the next figure from a shared queue when it is free. Each figure
 is drawn by the same code on the same inputs, so the PNG bytes do not depend on the number
-of workers (tested). :func:`in_background` runs one other job (the report's still frame)
-the same way while the parent goes on.
+of workers (tested). Not for MuJoCo's offscreen frames: a child forked after the parent
+made an OpenGL context (Mesa's llvmpipe keeps worker threads) hangs in ``mjr_makeContext``,
+so the report renders its still frame in its own process.
 
 ``VIL_FIGURE_WORKERS`` sets the number of workers (default: 2 where ``os.fork`` exists
 and a CPU is idle when the drawing starts, else 1: a second process costs some CPU of its
 own, a few tenths of a second, which buys nothing when every core is busy, e.g. with
-``make reproduce`` running another stage beside this one; ``1`` draws in this process). Only for
-code that starts no threads of its own (matplotlib with the Agg canvas, numpy, a MuJoCo
-offscreen frame): a child of a process that ran a multi-threaded numba or OpenMP kernel
-must not run one (numba kernels without ``parallel=True``, called from Python threads that
-have ended, are fine).
+``make reproduce`` running another stage beside this one; ``1`` draws in this process).
+Only for code that starts no threads of its own (matplotlib with the Agg canvas, numpy): a
+child of a process that ran a multi-threaded numba or OpenMP kernel must not run one (numba
+kernels without ``parallel=True``, called from Python threads that have ended, are fine).
 """
 
 from __future__ import annotations
@@ -27,9 +27,6 @@ import traceback
 from collections.abc import Callable, Sequence
 from functools import partial
 from pathlib import Path
-from typing import TypeVar
-
-T = TypeVar("T")
 
 #: Environment variable: how many processes draw the figures of one stage.
 WORKERS_ENV = "VIL_FIGURE_WORKERS"
@@ -147,22 +144,3 @@ def draw_all(jobs: Sequence[Callable[[], Path]]) -> list[Path]:
     if failure is not None:
         raise failure
     return [results[i] for i in range(len(jobs))]
-
-
-def in_background(work: Callable[[], T]) -> Callable[[], T]:
-    """Start ``work`` in a forked child (one worker: here, when asked); return the call
-    that waits for it and returns its result or raises its exception."""
-    if figure_workers(2) <= 1:
-        return work
-    pid, rd = _fork(work)
-    done: list[object] = []
-
-    def result() -> T:
-        if not done:
-            done.append(_collect(pid, rd))
-        got = done[0]
-        if isinstance(got, BaseException):
-            raise got
-        return got  # type: ignore[return-value]
-
-    return result
