@@ -31,8 +31,9 @@ from typing import Any
 
 import numpy as np
 
-#: The repository root, where examples/ and pipelines/ live (benchmarks run from a checkout).
-ROOT = Path.cwd()
+#: The repository root, where examples/ and pipelines/ live (benchmarks run from a checkout,
+#: from any working directory).
+ROOT = Path(__file__).resolve().parents[2]
 PIPELINE = Path("pipelines") / "paper-point-to-point.yaml"
 SCENARIO = Path("examples") / "scenarios" / "paper-variable.yaml"
 
@@ -233,6 +234,7 @@ def bench_fresh(out: Path, model: Path, stiff: Path, repeat: int = 5) -> dict[st
 
 def run(options: Any) -> dict[str, Any]:
     """``vil bench simulate``: the loop and the fresh process, each against its limit."""
-    options.out.mkdir(parents=True, exist_ok=True)
-    model, stiff = example_artifacts(options.out)
-    return {"loop": bench_loop(model, stiff), "fresh": bench_fresh(options.out, model, stiff)}
+    out = options.out.resolve()  # the commands run in ROOT
+    out.mkdir(parents=True, exist_ok=True)
+    model, stiff = example_artifacts(out)
+    return {"loop": bench_loop(model, stiff), "fresh": bench_fresh(out, model, stiff)}
