@@ -109,8 +109,8 @@ def _warm(k: Kernels) -> None:
 _HELPERS = (
     "as_ds", "as_control", "weights", "ds_velocity", "curve_of", "stiffness_of_raw",
     "s_and_g", "logit3", "sigma3", "logit2", "sigma2", "kd2", "isolated_eig3", "eigvec3",
-    "kd3", "secant3", "secant_sum", "put_sym2", "put_sym3", "field_kd", "chol_factor",
-    "chol_solve", "step_stiffness", "null_space_z", "impedance_torque", "state_row",
+    "kd3", "pair3", "secant3", "secant_sum", "chunk3", "put_sym2", "put_sym3", "field_kd",
+    "chol_factor", "chol_solve", "step_stiffness", "null_space_z", "impedance_torque", "state_row",
     "control_step", "check_step", "end_block",
 )  # fmt: skip
 

@@ -382,17 +382,30 @@ def kd3(sig: Any, m: MapParams) -> tuple[Any, Any]:
     1. the isolated eigenvalue (:func:`isolated_eig3`) and its unit eigenvector v
        (:func:`eigvec3`), lambda_v = v' Sigma v;
     2. the other pair from N = Sigma - t/2 I - (lambda_v - t/2) v v', t = tr - lambda_v:
-       lambda_a,b = t/2 +- h with h = ||N||_F / sqrt(2) (no cancellation);
+       lambda_a,b = t/2 +- h with h = ||N||_F / sqrt(2) (no cancellation) (:func:`pair3`);
     3. on the pair's plane f = s(rescale(sqrt(.))) is replaced by its secant through
        (lambda_b, s_b), (lambda_a, s_a), exact at both eigenvalues (:func:`secant3`).
 
     Well conditioned for near-repeated eigenvalues (the secant absorbs errors in the pair
-    to second order); K and D are exactly symmetric.
+    to second order); K and D are exactly symmetric. :func:`chunk3` runs the same steps,
+    each over a chunk of points.
     """
     iso, spread, tr = isolated_eig3(sig)
-    if spread <= 0.0:  # isotropic to round-off
-        s, g = s_and_g(iso, m)
-        return (s, 0.0, 0.0, s, 0.0, s), (g, 0.0, 0.0, g, 0.0, g)
+    lam_v, mid, h, vv = pair3(sig, iso, spread, tr)
+    s_v, g_v = s_and_g(lam_v, m)
+    s_a, g_a = s_and_g(mid + h, m)
+    s_b, g_b = s_and_g(mid - h, m)
+    return secant3(sig, vv, lam_v, mid, h, (s_v, g_v, s_a, g_a, s_b, g_b))
+
+
+def pair3(sig: Any, iso: float, spread: float, tr: float) -> tuple[float, float, float, Any]:
+    """(lambda_v, mid, h, v v') of :func:`kd3` from :func:`isolated_eig3`'s numbers.
+
+    Isotropic to round-off (spread <= 0): lambda_v = mid = iso, h = 0 and v v' = 0, so
+    that :func:`secant3` gives s(iso) I.
+    """
+    if spread <= 0.0:
+        return iso, iso, 0.0, (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     a, d, e, b, f, c = sig
     v0, v1, v2 = eigvec3(sig, iso)
     vv = (v0 * v0, v0 * v1, v0 * v2, v1 * v1, v1 * v2, v2 * v2)
@@ -407,21 +420,19 @@ def kd3(sig: Any, m: MapParams) -> tuple[Any, Any]:
     n02 = e - dv * p02
     n12 = f - dv * p12
     h = math.sqrt(0.5 * (n00 * n00 + n11 * n11 + n22 * n22) + n01 * n01 + n02 * n02 + n12 * n12)
-    return secant3(sig, vv, lam_v, mid, h, m)
+    return lam_v, mid, h, vv
 
 
-def secant3(sig: Any, vv: Any, lam_v: float, mid: float, h: float, m: MapParams) -> tuple[Any, Any]:
+def secant3(sig: Any, vv: Any, lam_v: float, mid: float, h: float, sg: Any) -> tuple[Any, Any]:
     """K = s_b I + (s_v - s_b) v v' + q (Sigma - lambda_b I - (lambda_v - lambda_b) v v').
 
     q = (s_a - s_b) / (lambda_a - lambda_b) (0 when the pair is degenerate), lambda_a,b =
     mid +- h; D likewise with 2 sqrt(s). sig and vv: upper triangles of Sigma and v v';
-    returns those of K and D.
+    sg: (s_v, g_v, s_a, g_a, s_b, g_b), s_* = s(lambda_*), g_* = 2 sqrt(s_*). Returns
+    those of K and D.
     """
-    lam_a = mid + h
+    s_v, g_v, s_a, g_a, s_b, g_b = sg
     lam_b = mid - h
-    s_v, g_v = s_and_g(lam_v, m)
-    s_a, g_a = s_and_g(lam_a, m)
-    s_b, g_b = s_and_g(lam_b, m)
     qs = qg = 0.0
     if h > 0.0:
         ih = 0.5 / h
@@ -482,19 +493,64 @@ def field_kd_at(x: Any, field: Any, k_out: Any, d_out: Any) -> None:
     field_kd(unowned(x), fv, curve_of(fv), unowned(k_out), unowned(d_out))
 
 
+#: Points per chunk of :func:`field_kd_block` (d = 3; its scratch rows are this long).
+KD_CHUNK = 64
+#: Scratch rows of :func:`chunk3`: Sigma (6), lambda_v, mid, h, v v' (6), s and g (6).
+KD_ROWS = 6 + 3 + 6 + 6
+
+
 def field_kd_block(xs: Any, field: Any, first: int, end: int, k_out: Any, d_out: Any) -> None:
     """Entry: K, D (P, d, d) at the points first .. end - 1 of xs (P, d) [m].
 
-    The same arithmetic per point as :func:`field_kd_at`, whatever the block; compiled
-    without the GIL, so that threads can share the points.
+    The same arithmetic per point as :func:`field_kd_at`, whatever the block (d = 3 in
+    chunks, :func:`chunk3`). Compiled without the GIL, so that threads can share the
+    points.
     """
     if xs.shape[1] != int(field[FIELD_D]):
         raise ValueError("xs does not have the field's dimension")
     fv = unowned(field)
     m = curve_of(fv)
     pts, ks, ds = unowned(xs), unowned(k_out), unowned(d_out)
-    for p in range(first, end):
-        field_kd(pts[p], fv, m, ks[p], ds[p])
+    if fv[FIELD_D] == 2.0:
+        for p in range(first, end):
+            field_kd(pts[p], fv, m, ks[p], ds[p])
+        return
+    sc = unowned(np.empty((KD_ROWS, KD_CHUNK)))
+    for c0 in range(first, end, KD_CHUNK):
+        chunk3(pts, c0, min(KD_CHUNK, end - c0), fv, m, sc, ks, ds)
+
+
+def chunk3(pts: Any, c0: int, n: int, fv: Any, m: MapParams, sc: Any, ks: Any, ds: Any) -> None:
+    """K, D at the points c0 .. c0 + n - 1: each step of :func:`kd3` (after
+    :func:`sigma3`) over the n points before the next (the same numbers as point by
+    point), so that the points' independent work overlaps in the processor."""
+    for i in range(n):
+        x = pts[c0 + i]
+        sig = sigma3(x[0], x[1], x[2], fv)
+        for r in range(6):
+            sc[r, i] = sig[r]
+    for i in range(n):
+        sig = (sc[0, i], sc[1, i], sc[2, i], sc[3, i], sc[4, i], sc[5, i])
+        iso, spread, tr = isolated_eig3(sig)
+        lam_v, mid, h, vv = pair3(sig, iso, spread, tr)
+        sc[6, i] = lam_v
+        sc[7, i] = mid
+        sc[8, i] = h
+        for r in range(6):
+            sc[9 + r, i] = vv[r]
+    for i in range(n):
+        s_v, g_v = s_and_g(sc[6, i], m)
+        s_a, g_a = s_and_g(sc[7, i] + sc[8, i], m)
+        s_b, g_b = s_and_g(sc[7, i] - sc[8, i], m)
+        sc[15, i], sc[16, i], sc[17, i] = s_v, g_v, s_a
+        sc[18, i], sc[19, i], sc[20, i] = g_a, s_b, g_b
+    for i in range(n):
+        sig = (sc[0, i], sc[1, i], sc[2, i], sc[3, i], sc[4, i], sc[5, i])
+        vv = (sc[9, i], sc[10, i], sc[11, i], sc[12, i], sc[13, i], sc[14, i])
+        sg = (sc[15, i], sc[16, i], sc[17, i], sc[18, i], sc[19, i], sc[20, i])
+        k3, d3 = secant3(sig, vv, sc[6, i], sc[7, i], sc[8, i], sg)
+        put_sym3(ks[c0 + i], k3)
+        put_sym3(ds[c0 + i], d3)
 
 
 # =========================================================================== controller
