@@ -3,7 +3,9 @@ PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-stamp
-VIL    := $(BIN)/vil
+# inside `make reproduce` (VIL_FORKSERVER set by tools/forkserver.py): every stage through
+# the fork server, which imports the libraries once; else a fresh process per stage
+VIL    := $(if $(VIL_FORKSERVER),$(BIN)/python -S -E tools/forkserver.py vil $(BIN)/vil,$(BIN)/vil)
 export PYTHONHASHSEED := 0
 export MPLBACKEND := Agg
 # Every stage is a fresh interpreter: let the first one that imports a module cache its
@@ -12,9 +14,12 @@ export PYTHONDONTWRITEBYTECODE :=
 # Independent stages run side by side (JOBS=1: one at a time); each stage's output is
 # printed in one piece when it ends, so the log reads as in a sequential run.
 JOBS ?= 2
+ifeq ($(MAKELEVEL),0)
 MAKEFLAGS += --jobs=$(JOBS) --output-sync=target
+endif
 
-.PHONY: install lock test test-kernels lint format bench reproduce beyond video goldens clean \
+.PHONY: install lock test test-kernels lint format bench reproduce reproduce-outputs beyond video \
+	goldens clean \
 	FORCE
 
 install: $(STAMP)
@@ -80,7 +85,17 @@ SCEN := examples/scenarios
 CODE := $(shell find vilcli -name '*.py' -o -name '*.xml') pyproject.toml
 
 REPORT := out/REPORT.md out/REPORT.html out/REPORT-arm.png
-reproduce: $(REPORT)
+# The stages run in a sub-make beside a fork server (tools/forkserver.py): a stage's process
+# is forked from one that imported numpy, typer, vilcli, cvxpy, matplotlib, numba and
+# mujoco once, where a fresh one spends 0.5-3 s on them (the same outputs, byte for byte).
+# FORKSERVER=0: a fresh process per stage. Not for `make -n` (it would run the sub-make).
+FORKSERVER ?= 1
+DRYRUN := $(findstring n,$(firstword -$(MAKEFLAGS)))
+SERVE = $(if $(or $(DRYRUN),$(VIL_FORKSERVER),$(filter 0,$(FORKSERVER))),,\
+	$(BIN)/python tools/forkserver.py run --)
+reproduce: | $(STAMP)
+	+@$(SERVE) $(MAKE) --no-print-directory reproduce-outputs
+reproduce-outputs: $(REPORT)
 
 SECTIONS := ingest preprocess fit rollout evaluate stiffness
 $(addprefix $(C)/params/,$(addsuffix .yaml,$(SECTIONS))) &: FORCE | $(STAMP)

@@ -1,0 +1,106 @@
+"""tools/forkserver.py, the fork server of ``make reproduce``: a stage run through it prints,
+exits and writes as a fresh ``vil`` process does; without a server, or with another
+environment, the client runs the fresh process itself."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from tests.support.data import REPO
+
+TOOL = REPO / "tools" / "forkserver.py"
+VIL = Path(sys.executable).parent / "vil"
+
+# Run under the server: each command through the client and as a fresh process; their
+# stdout, stderr and exit codes, as JSON.
+DRIVER = """
+import json, subprocess, sys
+tool, vil, runs = sys.argv[1], sys.argv[2], json.loads(sys.argv[3])
+out = []
+for cwd, args in runs:
+    pair = []
+    for cmd in ([sys.executable, "-S", "-E", tool, "vil", vil, *args], [vil, *args]):
+        p = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True)
+        pair.append([p.returncode, p.stdout, p.stderr])
+    out.append(pair)
+print(json.dumps(out))
+"""
+
+
+def _env() -> dict[str, str]:
+    env = {k: v for k, v in os.environ.items() if k != "VIL_FORKSERVER"}
+    env["PYTHONPATH"] = str(REPO)
+    env["MPLBACKEND"] = "Agg"
+    return env
+
+
+def _through_server(runs: list[tuple[Path, list[str]]]) -> list[list[list[object]]]:
+    spec = json.dumps([[str(cwd), args] for cwd, args in runs])
+    cmd = [sys.executable, str(TOOL), "run", "--", sys.executable, "-c", DRIVER]
+    proc = subprocess.run(
+        [*cmd, str(TOOL), str(VIL), spec], capture_output=True, text=True, env=_env(), timeout=300
+    )
+    assert proc.returncode == 0, proc.stderr
+    result: list[list[list[object]]] = json.loads(proc.stdout)
+    return result
+
+
+@pytest.fixture(autouse=True)
+def _need_vil() -> None:
+    if not VIL.exists() or not hasattr(os, "fork"):
+        pytest.skip("needs the vil script beside the interpreter and os.fork")
+
+
+def test_a_stage_through_the_server_is_a_fresh_process(tmp_path: Path) -> None:
+    ingest = (REPO / "pipelines" / "paper-constraints.yaml").read_text()
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    (tmp_path / "a" / "p.yaml").write_text(ingest)
+    (tmp_path / "b" / "p.yaml").write_text(ingest)
+    examples = REPO / "examples"
+    (tmp_path / "a" / "examples").symlink_to(examples)
+    (tmp_path / "b" / "examples").symlink_to(examples)
+    stage = ["ingest", "-c", "p.yaml", "-o", "demos.yaml"]
+    runs = [
+        (tmp_path, ["--version"]),
+        (tmp_path, ["fit", "no-such-file.yaml", "-o", "m.yaml"]),  # exit 1, one error line
+        (tmp_path, ["fit", "--no-such-option"]),  # usage: exit 2
+        (tmp_path / "a", stage),
+    ]
+    results = _through_server(runs)
+    for (cwd, args), (served, fresh) in zip(runs, results, strict=True):
+        assert served == fresh, (cwd, args)
+    assert [r[0][0] for r in results] == [0, 1, 2, 0]
+    assert str(results[1][0][2]).startswith("error: ")
+    # the fresh ingest of the driver wrote into a/ too (after the served one): compare it
+    # with one served into b/
+    (served_b, _), *_ = _through_server([(tmp_path / "b", stage)])
+    assert served_b[0] == 0
+    for name in ("demos.yaml", "demos.npz"):
+        assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes()
+
+
+def test_without_a_server_the_client_runs_vil_itself(tmp_path: Path) -> None:
+    env = {**_env(), "VIL_FORKSERVER": str(tmp_path / "no-such-socket")}
+    cmd = [sys.executable, "-S", "-E", str(TOOL), "vil", str(VIL), "--version"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=env)
+    direct = subprocess.run([str(VIL), "--version"], capture_output=True, text=True, env=env)
+    assert (proc.returncode, proc.stdout) == (0, direct.stdout)
+
+
+def test_another_environment_is_refused() -> None:
+    sys.path.insert(0, str(TOOL.parent))
+    try:
+        import forkserver
+    finally:
+        sys.path.pop(0)
+    ours = {"PATH": "/bin", "PYTHONHASHSEED": "0", "MAKELEVEL": "1"}
+    assert forkserver._same_environment({**ours, "MAKELEVEL": "2", "MAKEFLAGS": "-j"}, ours)
+    assert not forkserver._same_environment({**ours, "PYTHONHASHSEED": "1"}, ours)
+    assert not forkserver._same_environment({**ours, "OPENBLAS_NUM_THREADS": "1"}, ours)

@@ -1,0 +1,328 @@
+"""A fork server for the Makefile: every ``vil`` stage of ``make reproduce`` without paying
+the imports again.
+
+    python tools/forkserver.py run -- COMMAND...       # serve while COMMAND (make) runs
+    python -S -E tools/forkserver.py vil VIL ARGS...   # one ``vil ARGS`` through the server
+
+A fresh ``vil`` stage spends 0.45 s importing numpy, typer and vilcli before any work, and
+up to 3 s more on the libraries of its stage (cvxpy with scipy.stats for a fit, matplotlib
+for figures, numba and mujoco for a run): a third of the CPU time of ``make reproduce``,
+which runs 17 stages. ``run`` opens a Unix socket in a private temporary folder, forks the
+server and runs COMMAND with ``VIL_FORKSERVER`` naming the socket; when COMMAND ends the
+server is stopped and the folder removed. The server imports those libraries once, in
+steps, answering requests between the steps; for each request it forks a child that takes
+the client's standard streams, working folder, environment and arguments and runs
+``vilcli.cli`` as the ``vil`` script would (exit code, warnings and errors as from a fresh
+process, interpreter shutdown included: non-daemon threads joined, ``atexit`` run).
+
+A child is the same code on the same inputs, so the outputs are the bytes a fresh process
+writes (``make reproduce`` checked file by file). The server only imports modules: it
+starts no thread of its own and makes no OpenGL context, so a child may do anything a fresh
+process does (numba's thread pools, MuJoCo's offscreen rendering, its own forks).
+
+The client (``vil``) is standard library only (``-S -E``: 20 ms). It runs the real ``VIL``
+instead, as a fresh process, when ``VIL_FORKSERVER`` is unset, the server does not answer,
+or the client's environment differs from the server's in anything but make's own variables
+(an environment read at import time would otherwise be the server's). Signals it receives
+(SIGINT, SIGTERM, SIGHUP) are passed to the child, which runs in its own process group.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import select
+import signal
+import socket
+import struct
+import sys
+from typing import NoReturn, cast
+
+#: Environment variable: the server's socket (set by ``run`` for COMMAND).
+SOCKET_ENV = "VIL_FORKSERVER"
+#: Variables that make and the shell set per recursion level, job or command; ignored when
+#: the client's environment is compared with the server's (``VIL``: the Makefile's).
+_IGNORED = frozenset(
+    {"MAKEFLAGS", "MFLAGS", "MAKELEVEL", "MAKEOVERRIDES", "MAKE_TERMOUT", "MAKE_TERMERR", "VIL"}
+    | {"_", "SHLVL", "PWD", "OLDPWD"}
+)
+#: What the server imports, in steps, answering the requests that wait between two steps
+#: (the base first: every stage needs it; then in the order make's stages need them).
+PRELOAD: tuple[tuple[str, ...], ...] = (
+    ("numpy", "yaml", "vilcli.cli"),
+    ("vilcli.stages.ingest", "vilcli.data.mcap", "vilcli.stages.preprocess"),
+    ("scipy.spatial.transform", "vilcli.stages.rollout", "vilcli.stages.evaluate"),
+    ("vilcli.stages.fit", "vilcli.ds.fit", "scipy.optimize"),
+    ("cvxpy",),
+    ("matplotlib.figure", "matplotlib.backends.backend_agg", "matplotlib.patheffects"),
+    ("mpl_toolkits.mplot3d", "vilcli.plots.ds", "vilcli.plots.stiffness"),
+    ("vilcli.stages.stiffness", "vilcli.plots.sim", "vilcli.stages.compare"),
+    ("mujoco", "numba", "vilcli.stages.simulate"),
+    ("vilcli.stages.report",),
+)
+_HEADER = struct.Struct("!I")
+
+
+# ------------------------------------------------------------------------------ client
+def client(vil: str, args: list[str]) -> int:
+    """Run ``vil args`` through the server named by ``VIL_FORKSERVER``, else as ``vil``."""
+    path = os.environ.get(SOCKET_ENV)
+    conn = _connect(path) if path else None
+    if conn is None:
+        _exec(vil, args)
+    request = json.dumps({"argv": [vil, *args], "cwd": os.getcwd(), "env": dict(os.environ)})
+    data = request.encode()
+    try:
+        socket.send_fds(conn, [_HEADER.pack(len(data))], [0, 1, 2])
+        conn.sendall(data)
+        answer = _read_exactly(conn, 1)
+    except OSError:
+        answer = b""
+    if answer != b"P":  # refused, or the server went away: a fresh process
+        conn.close()
+        _exec(vil, args)
+    pid = struct.unpack("!q", _read_exactly(conn, 8))[0]
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, lambda s, _f: _forward(pid, s))
+    tail = _read_exactly(conn, 5)
+    if len(tail) == 5 and tail[:1] == b"X":
+        return struct.unpack("!i", tail[1:])[0]
+    print("error: vil: the stage's process ended without an exit code", file=sys.stderr)
+    return 70
+
+
+def _connect(path: str) -> socket.socket | None:
+    conn = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    try:
+        conn.connect(path)
+    except OSError:
+        conn.close()
+        return None
+    return conn
+
+
+def _exec(vil: str, args: list[str]) -> NoReturn:
+    os.execv(vil, [vil, *args])
+
+
+def _forward(pid: int, sig: int) -> None:
+    try:
+        os.kill(pid, sig)
+    except ProcessLookupError:
+        pass
+
+
+def _read_exactly(conn: socket.socket, n: int) -> bytes:
+    """``n`` bytes from ``conn``, fewer if it closes first (retrying interrupted reads)."""
+    buf = b""
+    while len(buf) < n:
+        try:
+            chunk = conn.recv(n - len(buf))
+        except InterruptedError:
+            continue
+        if not chunk:
+            break
+        buf += chunk
+    return buf
+
+
+# ------------------------------------------------------------------------------ server
+def run(command: list[str]) -> int:
+    """Serve on a fresh socket while ``command`` runs; return its exit code."""
+    import shutil
+    import subprocess
+    import tempfile
+
+    folder = tempfile.mkdtemp(prefix="vil-forkserver-")
+    path = os.path.join(folder, "socket")
+    listener = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    listener.bind(path)
+    listener.listen(64)  # requests wait here while the server imports
+    env = {**os.environ, SOCKET_ENV: path}
+    sys.stdout.flush()
+    sys.stderr.flush()
+    server = os.fork()
+    if server == 0:
+        _serve_forever(listener, env, os.getppid())
+    listener.close()
+    try:  # make's jobserver descriptors are passed on (close_fds=False)
+        return subprocess.call(command, env=env, close_fds=False)
+    except KeyboardInterrupt:
+        return 130
+    finally:
+        _forward(server, signal.SIGTERM)
+        os.waitpid(server, 0)
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+class _Stop(BaseException):
+    """SIGTERM: the server is to end."""
+
+
+def _stop(_sig: int, _frame: object) -> None:
+    raise _Stop
+
+
+def _serve_forever(listener: socket.socket, env: dict[str, str], parent: int) -> NoReturn:
+    """The server process: import in steps, fork a child per request; never returns. The
+    children are reaped here, so that their CPU time is counted in the server's and
+    ``time make reproduce`` shows it."""
+    code = 0
+    try:
+        signal.signal(signal.SIGTERM, _stop)
+        signal.signal(signal.SIGINT, signal.SIG_IGN)  # the children and `run` get it
+        os.environ.clear()
+        os.environ.update(env)
+        steps = list(PRELOAD)
+        while os.getppid() == parent:
+            if steps:
+                _preload(steps.pop(0))
+            timeout = 0.0 if steps else 0.5
+            while select.select([listener], [], [], timeout)[0]:
+                conn, _ = listener.accept()
+                _answer(conn, listener, env)
+                timeout = 0.0
+            _reap(0.0)
+    except _Stop:
+        pass
+    except BaseException:
+        code = 1
+    _reap(2.0)
+    os._exit(code)
+
+
+def _reap(patience: float) -> None:
+    """Reap the children that ended; wait up to ``patience`` seconds for the others."""
+    import time
+
+    deadline = time.monotonic() + patience
+    while True:
+        try:
+            pid, _status = os.waitpid(-1, os.WNOHANG)
+        except ChildProcessError:
+            return
+        if pid == 0:
+            if time.monotonic() >= deadline:
+                return
+            time.sleep(0.02)
+
+
+def _preload(names: tuple[str, ...]) -> None:
+    import importlib
+
+    for name in names:
+        try:
+            if name == "mujoco":  # as `vil simulate` imports it: without the GLFW binding
+                from vilcli.cli.simulate import _import_mujoco_headless
+
+                _import_mujoco_headless()
+            else:
+                importlib.import_module(name)
+        except Exception:  # a child imports what the server could not, and reports it
+            pass
+
+
+def _answer(conn: socket.socket, listener: socket.socket, env: dict[str, str]) -> None:
+    """Read one request; refuse it (``R``) or fork the child that runs it (``P``)."""
+    fds: list[int] = []
+    try:
+        head, fds, _flags, _addr = socket.recv_fds(conn, _HEADER.size, 3)
+        if len(head) != _HEADER.size or len(fds) != 3:
+            return
+        request = json.loads(_read_exactly(conn, _HEADER.unpack(head)[0]))
+        argv = [str(a) for a in request["argv"]]
+        theirs = {str(k): str(v) for k, v in request["env"].items()}
+        if not _same_environment(theirs, env):
+            conn.sendall(b"R")
+            return
+        sys.stdout.flush()
+        sys.stderr.flush()
+        if os.fork() == 0:
+            listener.close()
+            _child(conn, fds, argv, str(request["cwd"]), theirs)
+    except Exception:  # a bad request: the client, seeing no answer, runs a fresh process
+        pass
+    finally:
+        for fd in fds:
+            os.close(fd)
+        conn.close()
+
+
+def _same_environment(theirs: dict[str, str], ours: dict[str, str]) -> bool:
+    def relevant(env: dict[str, str]) -> dict[str, str]:
+        return {k: v for k, v in env.items() if k not in _IGNORED}
+
+    return relevant(theirs) == relevant(ours)
+
+
+def _child(
+    conn: socket.socket, fds: list[int], argv: list[str], cwd: str, env: dict[str, str]
+) -> NoReturn:
+    """Become the client's ``vil`` process; exit with its code (never returns)."""
+    code = 70
+    try:
+        os.setpgid(0, 0)  # signals come from the client, once
+        for sig in (signal.SIGTERM, signal.SIGHUP):
+            signal.signal(sig, signal.SIG_DFL)
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+        for target, fd in enumerate(fds):
+            os.dup2(fd, target)
+            os.close(fd)
+        fds.clear()
+        cast("io.TextIOWrapper", sys.stdout).reconfigure(line_buffering=os.isatty(1))
+        os.chdir(cwd)
+        os.environ.clear()
+        os.environ.update(env)
+        sys.argv = argv
+        conn.sendall(b"P" + struct.pack("!q", os.getpid()))
+        code = _run_vil(argv[1:])
+    finally:
+        _shutdown()
+        try:
+            conn.sendall(b"X" + struct.pack("!i", code))
+        finally:
+            os._exit(code)
+
+
+def _run_vil(args: list[str]) -> int:
+    """What the ``vil`` script does, as an exit code."""
+    from vilcli.cli import _run
+
+    try:
+        return _run(args)
+    except SystemExit as exc:
+        if exc.code is None or isinstance(exc.code, int):
+            return exc.code or 0
+        print(exc.code, file=sys.stderr)
+        return 1
+
+
+def _shutdown() -> None:
+    """The interpreter's shutdown as for a fresh process: join the non-daemon threads, run
+    the ``atexit`` functions, flush the standard streams."""
+    import atexit
+    import threading
+
+    try:
+        threading._shutdown()  # type: ignore[attr-defined]
+        atexit._run_exitfuncs()
+    finally:
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (OSError, ValueError):
+                pass
+
+
+def main(argv: list[str]) -> int:
+    if len(argv) >= 2 and argv[0] == "vil":
+        return client(argv[1], argv[2:])
+    if len(argv) >= 2 and argv[0] == "run" and argv[1] == "--" and argv[2:]:
+        return run(argv[2:])
+    print(__doc__.split("\n\n")[1], file=sys.stderr)
+    return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
