@@ -190,14 +190,19 @@ def test_stable_regression_lmi() -> None:
     xx = (x.T @ x / len(x))[None]
     xv = (x.T @ v / len(x))[None]
     a, how = stable_regression(xx, xv, 0.05)
-    assert how in ("CLARABEL", "SCS")
-    assert np.linalg.eigvalsh(a + a.transpose(0, 2, 1)).max() <= -0.1 + 1e-9
+    assert how == "barrier"
+    assert np.linalg.eigvalsh(a + a.transpose(0, 2, 1)).max() < -0.1  # strictly feasible
 
     def cost(m: np.ndarray) -> float:
         return float(np.trace(m @ xx[0] @ m.T) - 2 * np.trace(m @ xv[0]))
 
     a_ls = np.linalg.solve(xx[0], xv[0]).T
     assert cost(a[0]) <= cost(project_stable(a_ls[None], 0.05)[0]) + 1e-6
+    # optimal: no feasible point nearby does better (random feasible directions)
+    rng2 = np.random.default_rng(5)
+    for _ in range(200):
+        cand = project_stable(a + 1e-3 * rng2.normal(size=a.shape), 0.05)
+        assert cost(a[0]) <= cost(cand[0]) + 1e-12
     # a feasible least-squares solution is returned (almost) unchanged
     stable_true = np.array([[[-1.0, 1.0], [-1.0, -2.0]]])
     v2 = x @ stable_true[0].T
@@ -259,7 +264,7 @@ def test_fit_reports_and_respects_the_margin() -> None:
     assert res2.objective <= res2.initial_objective
     assert res2.bic is None and res2.n_components == 2
     assert res2.velocity_rmse > 0 and 0 <= res2.edot <= 2
-    assert res2.init_solver in ("CLARABEL", "SCS", "projection")
+    assert res2.init_solver == "barrier"
     summary = res2.summary()
     assert summary["K"] == 2 and summary["max_sym_eig"] < 0
 

@@ -437,6 +437,7 @@ def _summary_lines(
     pub: dict[str, dict[str, float]],
     wall_s: float,
     jobs: int,
+    cpu_s: float | None = None,
 ) -> list[str]:
     """The protocol, the definitions and the summary table (beside the published means)."""
     pm = {k: float(np.mean([v[k] for v in pub.values()])) for k in next(iter(pub.values()))}
@@ -458,7 +459,8 @@ def _summary_lines(
         "edot = mean |1 - cos| (the same in both). `±`: standard deviation over seeds (per "
         "shape: of the shape's figure; in the summary: of the 26-shape mean).",
         "",
-        f"Wall time of the whole benchmark: {wall_s:.1f} s with {jobs} process(es).",
+        f"Wall time of the whole benchmark: {wall_s:.1f} s with {jobs} process(es)"
+        + (f"; CPU time {cpu_s:.1f} s (all processes)." if cpu_s is not None else "."),
         "",
         "## Summary (26 shapes)",
         "",
@@ -546,10 +548,11 @@ def write_lasa_markdown(
     wall_s: float,
     plain: Sequence[PlainTiming] = (),
     jobs: int = 1,
+    cpu_s: float | None = None,
 ) -> None:
     """``lasa.md``: protocol, summary, plain baseline, one per-shape table per summary row."""
     pub = published_seds()
-    lines = _summary_lines(rows, summary, pub, wall_s, jobs) + _plain_lines(plain)
+    lines = _summary_lines(rows, summary, pub, wall_s, jobs, cpu_s) + _plain_lines(plain)
     for entry in summary:
         lines += _per_shape_lines(rows, entry, pub)
     lines += [
@@ -654,12 +657,13 @@ def _print_lasa(
     jobs: int,
     summary: Sequence[dict[str, Any]],
     plain: Sequence[PlainTiming],
+    cpu: float | None = None,
 ) -> None:
     pub = published_seds()
     pm = {k: float(np.mean([v[k] for v in pub.values()])) for k in next(iter(pub.values()))}
     print(
         f"LASA benchmark: {n_shapes} shapes, {n_fits} fits, wall time {wall:.1f} s "
-        f"with {jobs} process(es)"
+        f"with {jobs} process(es)" + (f", CPU time {cpu:.1f} s" if cpu is not None else "")
     )
     print(
         f"published SEDS ({len(pub)} shapes): rmse_dsopt train {pm['rmse_train']:.2f} / test "
@@ -677,12 +681,26 @@ def _print_lasa(
             f"{s['optimiser_converged']}/{s['n_fits']}; fit time median "
             f"{s['median_fit_time_s']:.2f} s, max {s['max_fit_time_s']:.2f} s"
         )
+    _print_lasa_plain(plain)
+
+
+def _print_lasa_plain(plain: Sequence[PlainTiming]) -> None:
     for pt in plain:
         print(
             f"plain SLSQP (numerical gradients) on {pt.shape}, K={pt.K}: {pt.plain_s:.2f} s vs "
             f"{pt.ours_s:.2f} s ({pt.ratio:.1f}x); objective {pt.plain_objective:.6f} vs "
-            f"{pt.ours_objective:.6f}"
+            f"{pt.ours_objective:.6f}",
+            flush=True,
         )
+
+
+def _cpu_seconds() -> float:
+    """CPU time [s] of this process and of its finished children (the worker processes)."""
+    import resource
+
+    own = resource.getrusage(resource.RUSAGE_SELF)
+    kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
 
 
 def bench_lasa(
@@ -714,6 +732,7 @@ def bench_lasa(
     from vilcli.data.lasa import lasa_names
 
     t_start = time.perf_counter()
+    cpu_start = _cpu_seconds()
     out.mkdir(parents=True, exist_ok=True)
     names = list(shapes) if shapes else lasa_single_pattern(lasa_names())
     tasks: list[LasaTask] = [
@@ -728,12 +747,14 @@ def bench_lasa(
         for job in _figure_jobs(out, tasks, results, names, methods):
             _figure_task(job)
     wall = time.perf_counter() - t_start
-    plain = time_plain(plain_shapes) if plain_shapes else []
+    cpu = _cpu_seconds() - cpu_start
     rows = [r for r, _ in results]
-    write_lasa_csv(out / "lasa.csv", rows)
+    write_lasa_csv(out / "lasa.csv", rows)  # before the (slow) plain baseline
     summary = lasa_summary(rows)
-    write_lasa_markdown(out / "lasa.md", rows, summary, wall, plain, jobs)
-    _print_lasa(len(names), len(tasks), wall, jobs, summary, plain)
+    _print_lasa(len(names), len(tasks), wall, jobs, summary, [], cpu)
+    plain = time_plain(plain_shapes) if plain_shapes else []
+    _print_lasa_plain(plain)
+    write_lasa_markdown(out / "lasa.md", rows, summary, wall, plain, jobs, cpu)
     print(f"wrote {out / 'lasa.csv'}, {out / 'lasa.md'}")
     return summary
 

@@ -292,7 +292,8 @@ class FitResult:
         velocity_rmse: training velocity RMSE [units/s]; edot: training edot.
         em_log_likelihood: EM mean log-likelihood per sample (normalised units).
         em_iterations, em_converged: EM's iteration count and convergence flag.
-        init_solver: how the initial A_k were found (cvxpy solver or "projection").
+        init_solver: how the initial A_k were found ("barrier":
+            :func:`vilcli.ds.seds.stable_regression`).
         stability_margin: the margin m imposed [1/s]; max_sym_eig: max eig of A_k + A_k^T
             of the returned model [1/s] (<= -2 m up to rounding).
         position_scale, velocity_scale: alpha [units] and beta [units/s] of the

@@ -27,13 +27,18 @@ Objectives (both normalised by the sample count M, gradients derived by hand):
 
 What is minimised (:class:`Problem`) adds a gauge penalty on the logits and a small interior
 barrier on the priors and covariance factors, so that the optimum is an isolated point
-(why: :mod:`vilcli.ds.seds_hessian` and the fit's docstring).
+(why: :mod:`vilcli.ds.seds_hessian` and the fit's docstring). For ``seds-likelihood`` the
+problem evaluates the objective, gradient and Hessian from residuals
+(:mod:`vilcli.ds.seds_residual`): the quadratic-feature form below loses up to ten digits
+where a component fits its samples exactly, too many for the barrier's curvature; the
+feature form stays in use for the likelihood term of ``seds-mse`` (weight 0.1, where it was
+measured accurate enough; :func:`likelihood_objective` is also the reference in tests).
 
 The optimiser is a trust-region Newton method with the exact Hessian
 (:func:`optimise`). The initial point comes from an EM fit on ``[x; xdot]``:
 its priors, position means and covariances, and per component a responsibility-weighted
 least-squares ``A_k`` (``xdot ~ A_k x``) under the LMI ``A_k + A_k^T <= -2 m I``, solved
-with cvxpy (CLARABEL, then SCS; Frobenius projection onto the constraint set if both fail).
+by a small log-det barrier method (:func:`stable_regression`).
 """
 
 from __future__ import annotations
@@ -611,25 +616,23 @@ def stable_regression(xx: np.ndarray, xv: np.ndarray, margin: float) -> tuple[np
     """Per component, ``argmin_A tr(A XX A^T) - 2 tr(A XV)`` s.t. ``A + A^T <= -2 margin I``.
 
     That is the weighted least-squares fit of ``xdot ~ A x`` with second moments
-    ``XX = sum_i w_i x_i x_i^T`` and ``XV = sum_i w_i x_i xdot_i^T`` (both (K, d, d)).
+    ``XX = sum_i w_i x_i x_i^T`` and ``XV = sum_i w_i x_i xdot_i^T`` (both (K, d, d)). A small
+    convex problem per component (d^2 unknowns), solved by a log-det barrier method
+    (:func:`_stable_regression_barrier`: damped Newton steps on ``f(A) - t log det S(A)``,
+    ``S = -(A + A^T) - 2 margin I``, t shrinking 30-fold to 1e-13 of its start); the answer
+    is strictly feasible (``S > 0``) and within rounding of the constrained optimum.
 
     Returns:
-        (A (K, d, d), how it was solved: the cvxpy solver name, or ``"projection"`` for the
-        Frobenius projection of the unconstrained solution onto the constraint set).
+        (A (K, d, d), how it was solved: ``"barrier"`` when every centring converged,
+        ``"barrier (not converged)"`` otherwise; either way strictly feasible).
     """
     d = xx.shape[1]
     eye = np.eye(d)
     # ridge so that an (almost) empty component still has a well-posed problem
     ridge = 1e-9 * np.maximum(np.trace(xx, axis1=1, axis2=2) / d, 1.0)
     xx = 0.5 * (xx + np.swapaxes(xx, 1, 2)) + ridge[:, None, None] * eye
-    try:
-        a = _stable_regression_cvxpy(xx, xv, margin)
-        if a is not None:
-            return a[0], a[1]
-    except Exception:
-        pass
-    a_ls = np.swapaxes(np.linalg.solve(xx, xv), 1, 2)  # XX A^T = XV
-    return project_stable(a_ls, margin), "projection"
+    a, converged = _stable_regression_barrier(xx, xv, margin)
+    return a, "barrier" if converged else "barrier (not converged)"
 
 
 def project_stable(a: np.ndarray, margin: float) -> np.ndarray:
@@ -642,33 +645,94 @@ def project_stable(a: np.ndarray, margin: float) -> np.ndarray:
     return np.matmul(vec * lam[:, None, :], np.swapaxes(vec, 1, 2)) + skew
 
 
-def _stable_regression_cvxpy(
-    xx: np.ndarray, xv: np.ndarray, margin: float
-) -> tuple[np.ndarray, str] | None:
-    import cvxpy as cp
+#: Barrier method of :func:`stable_regression`: the barrier weight starts at
+#: ``IP_T0 * tr(XX) / d`` and is divided by ``IP_SHRINK`` after each centring until below
+#: ``IP_T_END`` times its start; a centring stops when the Newton decrement is below
+#: ``IP_NEWTON_TOL`` times the barrier weight (or at the rounding level of the barrier
+#: function), or after ``IP_NEWTON_MAX`` steps.
+IP_T0 = 0.1
+IP_SHRINK = 30.0
+IP_T_END = 1e-13
+IP_NEWTON_TOL = 1e-6
+IP_NEWTON_MAX = 50
 
-    k, d, _ = xx.shape
-    chol = np.linalg.cholesky(xx)  # XX = P P^T
-    # tr(A XX A^T) - 2 tr(A XV) = |A P - Q|_F^2 + const with Q = XV^T P^-T
-    q = np.swapaxes(np.linalg.solve(chol, xv), 1, 2)
-    variables = [cp.Variable((d, d)) for _ in range(k)]
-    cost = sum(cp.sum_squares(v @ chol[j] - q[j]) for j, v in enumerate(variables))
-    cons = [v + v.T + 2.0 * margin * np.eye(d) << 0 for v in variables]
-    prob = cp.Problem(cp.Minimize(cost), cons)
-    for solver in ("CLARABEL", "SCS"):
-        if solver not in cp.installed_solvers():
-            continue
-        try:
-            prob.solve(solver=solver)
-        except cp.error.SolverError:
-            continue
-        if prob.status in ("optimal", "optimal_inaccurate") and all(
-            v.value is not None for v in variables
-        ):
-            a = np.stack([np.asarray(v.value, dtype=np.float64) for v in variables])
-            if np.all(np.isfinite(a)):
-                return project_stable(a, margin), solver
-    return None
+
+def _barrier_value(
+    a: np.ndarray, xx: np.ndarray, xv: np.ndarray, margin: float, t: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """(phi (K,), slack S (K, d, d)) of ``phi = f(A) - t log det S``,
+    ``S = -(A + A^T) - 2 margin I``; phi is +inf where S is not positive definite."""
+    d = a.shape[1]
+    slack = -(a + np.swapaxes(a, 1, 2)) - 2.0 * margin * np.eye(d)[None]
+    f = np.einsum("kij,kjl,kil->k", a, xx, a) - 2.0 * np.einsum("kij,kji->k", a, xv)
+    lam = np.linalg.eigvalsh(slack)
+    ok = lam[:, 0] > 0
+    logdet = np.sum(np.log(np.where(ok[:, None], lam, 1.0)), axis=1)
+    return np.where(ok, f - t * logdet, np.inf), slack
+
+
+def _barrier_newton_step(
+    a: np.ndarray, xx: np.ndarray, xv: np.ndarray, slack: np.ndarray, t: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """(Newton direction (K, d, d), decrement (K,)) of the barrier function at A.
+
+    Gradient ``2 (A XX - XV^T) + 2 t S^-1``; Hessian ``dA -> 2 dA XX + 2 t S^-1 (dA + dA^T)
+    S^-1``, assembled on the d^2 unit matrices (row-major vec A).
+    """
+    k, d, _ = a.shape
+    n = d * d
+    sinv = np.linalg.inv(slack)
+    grad = 2.0 * (np.matmul(a, xx) - np.swapaxes(xv, 1, 2)) + 2.0 * t[:, None, None] * sinv
+    basis = np.eye(n).reshape(n, d, d)  # E_j
+    sym = basis + np.swapaxes(basis, 1, 2)
+    h_f = 2.0 * np.einsum("jab,kbc->kjac", basis, xx)  # 2 E_j XX
+    h_b = 2.0 * t[:, None, None, None] * np.einsum("kab,jbc,kcd->kjad", sinv, sym, sinv)
+    hess = (h_f + h_b).reshape(k, n, n)  # row j: vec of H[E_j]
+    hess = 0.5 * (hess + np.swapaxes(hess, 1, 2))
+    tr = np.trace(hess, axis1=1, axis2=2) / n
+    hess = hess + 1e-15 * tr[:, None, None] * np.eye(n)[None]
+    g = grad.reshape(k, n)
+    step = -np.linalg.solve(hess, g[:, :, None])[:, :, 0]
+    return step.reshape(k, d, d), -np.einsum("kn,kn->k", g, step)
+
+
+def _stable_regression_barrier(
+    xx: np.ndarray, xv: np.ndarray, margin: float
+) -> tuple[np.ndarray, bool]:
+    """A log-det barrier method (damped Newton, vectorised over components) for
+    :func:`stable_regression`; returns (A strictly feasible (K, d, d), every centring
+    converged). Deterministic."""
+    d = xx.shape[1]
+    a_ls = np.swapaxes(np.linalg.solve(xx, xv), 1, 2)  # XX A^T = XV
+    a = project_stable(a_ls, margin + 1.0)  # strictly inside: S >= 2 I
+    t0 = IP_T0 * np.trace(xx, axis1=1, axis2=2) / d
+    t = t0.copy()
+    converged = True
+    while True:
+        phi, slack = _barrier_value(a, xx, xv, margin, t)
+        for _ in range(IP_NEWTON_MAX):
+            step, dec = _barrier_newton_step(a, xx, xv, slack, t)
+            floor = 1e-14 * (1.0 + np.abs(phi))  # rounding level of phi
+            active = dec > np.maximum(IP_NEWTON_TOL * t, floor)
+            if not np.any(active):
+                break
+            alpha = np.where(active, 1.0, 0.0)
+            for _ in range(60):  # backtracking: feasible and an Armijo decrease
+                cand = a + alpha[:, None, None] * step
+                phi_c, slack_c = _barrier_value(cand, xx, xv, margin, t)
+                bad = active & ~(phi_c <= phi - 0.25 * alpha * dec + floor)
+                if not np.any(bad):
+                    break
+                alpha = np.where(bad, 0.5 * alpha, alpha)
+            keep = active & (phi_c <= phi + floor)
+            a = np.where(keep[:, None, None], cand, a)
+            phi = np.where(keep, phi_c, phi)
+            slack = np.where(keep[:, None, None], slack_c, slack)
+        else:
+            converged = False
+        if np.all(t <= IP_T_END * t0):
+            return a, converged
+        t = t / IP_SHRINK
 
 
 def initial_params(
@@ -873,7 +937,9 @@ class Problem:
         """(primary objective, total, gradient of the total)."""
         k = self.layout.k
         if self.method == "seds-likelihood":
-            primary, grad = likelihood_objective(theta, self.layout, self.data)
+            from vilcli.ds.seds_residual import likelihood_objective_residual
+
+            primary, grad = likelihood_objective_residual(theta, self.layout, self.data)
             total = primary
         else:
             primary, grad = mse_objective(theta, self.layout, self.data)
@@ -930,12 +996,13 @@ class Problem:
 
     def hessian(self, theta: np.ndarray) -> np.ndarray:
         """(n, n) Hessian of the total (see :mod:`vilcli.ds.seds_hessian`)."""
-        from vilcli.ds.seds_hessian import composite_hessian, likelihood_hessian, mse_hessian
+        from vilcli.ds.seds_hessian import composite_hessian, mse_hessian
+        from vilcli.ds.seds_residual import likelihood_hessian_residual
 
         k = self.layout.k
         with np.errstate(over="ignore", invalid="ignore", under="ignore", divide="ignore"):
             if self.method == "seds-likelihood":
-                hess = likelihood_hessian(theta, self.layout, self.data)
+                hess = likelihood_hessian_residual(theta, self.layout, self.data)
             elif self.likelihood_weight > 0:
                 hess = composite_hessian(theta, self.layout, self.data, self.likelihood_weight)
             else:
