@@ -92,6 +92,25 @@ def _from_local(w: np.ndarray, local: np.ndarray, layout: Layout) -> np.ndarray:
     return np.concatenate(parts)
 
 
+def perturbed_copies(theta: np.ndarray, layout: Layout) -> tuple[_Decoded, Layout, np.ndarray]:
+    """Every component's own coordinates moved by +-step, one at a time, as ONE decoded
+    parameter set of 2 n_loc K components (copy 2j has +step on coordinate j, copy 2j + 1
+    has -step; the logits are not perturbed): (decoded copies, their layout, step (K, n_loc)).
+    """
+    k = layout.k
+    idx = local_index(layout)
+    n_loc = idx.shape[1]
+    local = theta[idx]
+    step = FD_STEP * np.maximum(1.0, np.abs(local))  # (K, n_loc)
+    copies = np.repeat(local[None], 2 * n_loc, axis=0)  # (2 n_loc, K, n_loc)
+    jj = np.arange(n_loc)
+    copies[2 * jj, :, jj] += step.T
+    copies[2 * jj + 1, :, jj] -= step.T
+    big = replace(layout, k=2 * n_loc * k)
+    w_big = np.tile(theta[:k], 2 * n_loc)
+    return decode(_from_local(w_big, copies.reshape(-1, n_loc), big), big), big, step
+
+
 def chain_terms(
     theta: np.ndarray,
     layout: Layout,
@@ -119,16 +138,7 @@ def chain_terms(
     idx = local_index(layout)  # (K, n_loc)
     n_loc = idx.shape[1]
     n_nat = g_eta.shape[1]
-    local = theta[idx]
-    step = FD_STEP * np.maximum(1.0, np.abs(local))  # (K, n_loc)
-    # copies (2 n_loc, K, n_loc): copy 2j has +step on coordinate j, copy 2j + 1 has -step
-    copies = np.repeat(local[None], 2 * n_loc, axis=0)
-    jj = np.arange(n_loc)
-    copies[2 * jj, :, jj] += step.T
-    copies[2 * jj + 1, :, jj] -= step.T
-    big = replace(layout, k=2 * n_loc * k)
-    w_big = np.tile(theta[:k], 2 * n_loc)
-    dec = decode(_from_local(w_big, copies.reshape(-1, n_loc), big), big)
+    dec, big, step = perturbed_copies(theta, layout)
     nat = natural(dec).reshape(2 * n_loc, k, n_nat)
     grad = chain(dec, np.tile(g_eta, (2 * n_loc, 1)))
     g_loc = _to_local(grad, big).reshape(2 * n_loc, k, n_loc)

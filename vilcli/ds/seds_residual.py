@@ -46,7 +46,7 @@ from vilcli.ds.seds import (
     _tri_index,
     decode,
 )
-from vilcli.ds.seds_hessian import FD_STEP, _from_local, local_index
+from vilcli.ds.seds_hessian import _from_local, local_index, perturbed_copies
 
 
 @dataclass(frozen=True, eq=False)
@@ -241,16 +241,8 @@ def _own_hessians(theta: np.ndarray, layout: Layout, dec: _Decoded, mom: _Moment
     central differences of :func:`_moved_grads`, all 2 n_loc perturbed copies of every
     component in one call (as :func:`vilcli.ds.seds_hessian.chain_terms`)."""
     k = layout.k
-    idx = local_index(layout)
-    n_loc = idx.shape[1]
-    local = theta[idx]
-    step = FD_STEP * np.maximum(1.0, np.abs(local))  # (K, n_loc)
-    copies = np.repeat(local[None], 2 * n_loc, axis=0)
-    jj = np.arange(n_loc)
-    copies[2 * jj, :, jj] += step.T
-    copies[2 * jj + 1, :, jj] -= step.T
-    big = replace(layout, k=2 * n_loc * k)
-    pert = decode(_from_local(np.tile(theta[:k], 2 * n_loc), copies.reshape(-1, n_loc), big), big)
+    n_loc = local_index(layout).shape[1]
+    pert, _, step = perturbed_copies(theta, layout)
     dmu = pert.mu - np.tile(dec.mu, (2 * n_loc, 1))
     da = pert.a - np.tile(dec.a, (2 * n_loc, 1, 1))
     grads = _moved_grads(pert, mom.tile(2 * n_loc), dmu, da).reshape(2 * n_loc, k, n_loc)
