@@ -117,8 +117,12 @@ def _dotfiles(folder: Path) -> list[str]:
 
 def _three_samples(path: Path) -> Path:
     """Three samples whose velocities point anywhere: with K = 1 the Newton method's trust
-    region collapses (its quadratic model stops predicting the objective)."""
-    rng = np.random.default_rng(1)
+    region collapses (its quadratic model stops predicting the objective). So few samples
+    leave the fit ill-posed, and for some draws whether it collapses depends on the BLAS
+    kernel; this draw (seed 3) collapses with both objectives under this CPU's kernel and
+    OPENBLAS_CORETYPE Haswell, Nehalem and Prescott (checked; seed 1, used before, converged
+    under Haswell and Nehalem once the likelihood was computed from residuals)."""
+    rng = np.random.default_rng(3)
     x = rng.standard_normal((3, 2))
     x[-1] = 0.0
     v = rng.standard_normal((3, 2))
