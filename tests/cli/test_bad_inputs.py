@@ -116,12 +116,14 @@ def _dotfiles(folder: Path) -> list[str]:
 
 
 def _three_samples(path: Path) -> Path:
-    """Three samples whose velocities point anywhere: with K = 1 the Newton method's trust
-    region collapses (its quadratic model stops predicting the objective). So few samples
-    leave the fit ill-posed, and for some draws whether it collapses depends on the BLAS
-    kernel; this draw (seed 3) collapses with both objectives under this CPU's kernel and
-    OPENBLAS_CORETYPE Haswell, Nehalem and Prescott (checked; seed 1, used before, converged
-    under Haswell and Nehalem once the likelihood was computed from residuals)."""
+    """Three samples whose velocities point anywhere. Fitted with ``{pipe_no_stop}`` (no
+    rounding test, no gradient test: ``tol = gtol = 0``), the Newton method cannot stop by
+    converging, and once its iterate is at rounding level its quadratic model no longer
+    predicts the objective, so the trust region collapses. That outcome is structural:
+    it held in 360 of 360 fits (both objectives, draws 0-5, each also with its positions
+    perturbed by 1e-12 five times, under this CPU's kernel and OPENBLAS_CORETYPE Haswell,
+    Nehalem, Prescott and Sandybridge; checked). With the default tolerances such a fit
+    converges or not depending on rounding, so no test relies on that."""
     rng = np.random.default_rng(3)
     x = rng.standard_normal((3, 2))
     x[-1] = 0.0
@@ -236,6 +238,7 @@ def _hostile_files(d: Path, w: dict[str, Path]) -> None:
         ("pipe_gap", "ingest:\n  split_gap: .nan\n"),
         ("pipe_samples", "preprocess:\n  samples: 1.5\n"),
         ("pipe_seed", "fit:\n  seed: 5000000000\n"),
+        ("pipe_no_stop", "fit:\n  tol: 0\n  gtol: 0\n"),
     ):
         w[name] = _yaml(d / f"{name}.yaml", f"schema: vil.pipeline\nversion: 1\n{section}")
     w["bag"] = _rosbag_escaping(d)
@@ -372,7 +375,8 @@ CASES = [
     C(8, "stability-margin-1e9", ("fit", "{train}", "-k", "1", "--stability-margin", "1e9",
                                   "-o", "{out}"), 2, "--stability-margin",
       "times the data's rate"),
-    C(8, "optimiser-failed", ("fit", "{three}", "-k", "1", "-o", "{out}"), 1, "{three}",
+    C(8, "optimiser-failed", ("fit", "{three}", "-k", "1", "-c", "{pipe_no_stop}", "-o",
+                              "{out}"), 1, "{three}",
       "iterations (trust region collapsed); nothing was written"),
     C(8, "components-65", ("fit", "{train}", "-k", "65", "-o", "{out}"), 2, "--components",
       "components must be an integer in [1, 64]"),
@@ -567,7 +571,8 @@ def test_keep_unconverged_writes_the_failed_fit_with_a_warning(
     world: dict[str, Path], tmp_path: Path
 ) -> None:
     out = tmp_path / "m.yaml"
-    r = ok(vil("fit", world["three"], "-k", "1", "--keep-unconverged", "-o", out))
+    args = ("-k", "1", "-c", world["pipe_no_stop"], "--keep-unconverged", "-o", out)
+    r = ok(vil("fit", world["three"], *args))
     assert f"warning: {out}: the optimiser failed (trust region collapsed)" in r.err
     s = read_manifest_verified(out, "vil.model")["summary"]
     assert s["converged"] is False and s["hit_iteration_limit"] is False

@@ -19,7 +19,7 @@ from vilcli.data.demoset import DemoSet
 from vilcli.ds.fit import DEFAULT_RELATIVE_MARGIN, FitConfig, FitResult, bic_subset, fit
 from vilcli.ds.gmr import gmr
 from vilcli.ds.model import DSModel
-from vilcli.ds.newton import solve_subproblem, trust_region_newton
+from vilcli.ds.newton import newton_decrement, solve_subproblem, trust_region_newton
 from vilcli.ds.seds import (
     METHODS,
     Layout,
@@ -451,6 +451,44 @@ def test_trust_region_step_follows_negative_curvature() -> None:
     s2, newton2 = solve_subproblem(np.array([1.0, 2.0]), np.eye(2), np.array([0.5, -1.0]), 10.0)
     assert newton2
     np.testing.assert_allclose(s2, [-0.5, 0.5])
+
+
+def test_newton_stops_at_rounding_where_the_hessian_is_singular() -> None:
+    # a stiff direction whose gradient cannot go below ~1.3e-7 (x0^2 - 2 is at least
+    # 4.4e-16 in floating point) and two directions that are flat at the optimum
+    # (r^4, like the factor B_k of a SEDS A_k that loses rank): the Hessian is singular
+    # to rounding, so no Newton step is interior; before the flat-direction test the
+    # trust region shrank until it collapsed (on each of these starts)
+    c = 1e8
+
+    def fun(x: np.ndarray) -> tuple[float, np.ndarray]:
+        r2, e = x[1] ** 2 + x[2] ** 2, x[0] * x[0] - 2.0
+        g = np.array([2.0 * c * x[0] * e, 4.0 * r2 * x[1], 4.0 * r2 * x[2]])
+        return 10.0 + 0.5 * c * e * e + r2 * r2, g
+
+    def hess(x: np.ndarray) -> np.ndarray:
+        r2, e = x[1] ** 2 + x[2] ** 2, x[0] * x[0] - 2.0
+        h = np.zeros((3, 3))
+        h[0, 0] = c * (4.0 * x[0] * x[0] + 2.0 * e)
+        h[1:, 1:] = 4.0 * r2 * np.eye(2) + 8.0 * np.outer(x[1:], x[1:])
+        return h
+
+    for x0 in ([1.2, 0.3, -0.2], [1.5, 1.0, 0.5], [1.1, -0.7, 0.2]):
+        res = trust_region_newton(fun, hess, np.array(x0), max_iter=500)
+        assert res.converged, res.message
+        assert res.message == "predicted decrease below rounding"
+        assert abs(res.x[0] - np.sqrt(2.0)) <= 4e-16
+        assert np.hypot(res.x[1], res.x[2]) < 1e-3  # f - f* = r^4 < 1e-12: rounding level
+        assert np.abs(res.grad[0]) > 1e-9  # stopped by rounding, not by the gradient test
+
+
+def test_newton_decrement_floors_flat_curvature_and_refuses_real_negative_curvature() -> None:
+    vec = np.eye(3)
+    g = np.array([1e-8, 1e-3, 2.0])
+    # eigenvalues within 1e-10 of the largest count as 1e-10 * 1e4 = 1e-6
+    dec = newton_decrement(np.array([-1e-7, 1e-9, 1e4]), vec, g)
+    assert dec == pytest.approx(0.5 * (1e-16 / 1e-6 + 1e-6 / 1e-6 + 4.0 / 1e4), rel=1e-12)
+    assert newton_decrement(np.array([-1e-5, 1.0, 1e4]), vec, g) == np.inf
 
 
 # --------------------------------------------------------------------------- well-determined fits

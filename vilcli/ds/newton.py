@@ -21,7 +21,13 @@ Stopping rule (never on the function value alone):
 - rounding: the model's predicted decrease of a step inside the trust region from a
   positive definite Hessian (a full Newton step) is below ``rtol (1 + |f|)``, i.e. no
   further decrease is resolvable in floating point; the step is taken and the method stops
-  (``converged``; the point is then within one Newton step of rounding level);
+  (``converged``; the point is then within one Newton step of rounding level). The same
+  holds where the Hessian is singular to rounding (eigenvalues within ``FLAT_CURVATURE`` of
+  its largest, of either sign: e.g. the factor B_k of ``A_k + A_k^T = -2 (B_k B_k^T + m I)``
+  at an optimum where ``B_k`` loses rank turns freely without changing A_k) and the Newton
+  decrement with those eigenvalues floored (:func:`newton_decrement`) is below the rounding
+  level: no step of any length can then give a resolvable decrease, and the trust region
+  would only shrink until it collapsed;
 - ``max_iter`` iterations (not converged), or a radius that fell below ``1e-14 (1 + |D x|)``
   (not converged: the model does not predict the function).
 
@@ -133,6 +139,27 @@ def solve_subproblem(
     return vec @ z_of(mu), False
 
 
+#: Eigenvalues of the (scaled) Hessian within this fraction of its largest one are
+#: treated as zero by :func:`newton_decrement`: the exact Hessian is accurate to about
+#: 1e-13 of its norm, so a smaller eigenvalue (of either sign) is rounding, not curvature.
+FLAT_CURVATURE = 1e-10
+
+
+def newton_decrement(lam: np.ndarray, vec: np.ndarray, g: np.ndarray) -> float:
+    """The decrease a Newton step could give, ``g^T H^+ g / 2``, where eigenvalues below
+    ``FLAT_CURVATURE`` times the largest count as that floor; ``inf`` if H has a negative
+    eigenvalue beyond the floor (real negative curvature: no bound on the decrease).
+
+    Args:
+        lam: (n,) ascending eigenvalues of H; vec: (n, n) its eigenvectors; g: (n,) gradient.
+    """
+    tau = FLAT_CURVATURE * max(float(np.max(np.abs(lam))), 1e-300)
+    if float(lam[0]) < -tau:
+        return float("inf")
+    gv = vec.T @ g
+    return 0.5 * float(np.sum(gv * gv / np.maximum(lam, tau)))
+
+
 @dataclass
 class _State:
     """The iterate of :func:`trust_region_newton`: x (n,), f(x), its gradient (n,), the
@@ -165,6 +192,8 @@ def _trust_region_step(
     """
     lam, vec = eig
     gs = st.g / d
+    noise = rtol * (1.0 + abs(st.f))
+    flat = newton_decrement(lam, vec, gs) <= noise
     while True:
         step, newton = solve_subproblem(lam, vec, gs, st.radius)
         s = step / d
@@ -173,8 +202,7 @@ def _trust_region_step(
         fn, gn = fun(xn)
         st.evaluations += 1
         snorm = float(np.linalg.norm(step))
-        noise = rtol * (1.0 + abs(st.f))
-        if newton and pred <= noise:
+        if (newton or flat) and pred <= noise:
             # no decrease left to resolve: take the Newton step unless it made f worse
             # by more than rounding, then stop
             if np.isfinite(fn) and fn <= st.f + 10.0 * noise:
