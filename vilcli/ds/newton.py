@@ -26,8 +26,9 @@ Stopping rule (never on the function value alone):
   its largest, of either sign: e.g. the factor B_k of ``A_k + A_k^T = -2 (B_k B_k^T + m I)``
   at an optimum where ``B_k`` loses rank turns freely without changing A_k) and the Newton
   decrement with those eigenvalues floored (:func:`newton_decrement`) is below the rounding
-  level: no step of any length can then give a resolvable decrease, and the trust region
-  would only shrink until it collapsed;
+  level, and a step whose predicted decrease is below it was rejected: a smaller step
+  predicts even less, so the trust region would only shrink until it collapsed; the method
+  stops at the current point (``converged``);
 - ``max_iter`` iterations (not converged), or a radius that fell below ``1e-14 (1 + |D x|)``
   (not converged: the model does not predict the function).
 
@@ -202,7 +203,7 @@ def _trust_region_step(
         fn, gn = fun(xn)
         st.evaluations += 1
         snorm = float(np.linalg.norm(step))
-        if (newton or flat) and pred <= noise:
+        if newton and pred <= noise:
             # no decrease left to resolve: take the Newton step unless it made f worse
             # by more than rounding, then stop
             if np.isfinite(fn) and fn <= st.f + 10.0 * noise:
@@ -212,6 +213,12 @@ def _trust_region_step(
             return
         actual = st.f - fn if np.isfinite(fn) else -np.inf
         ratio = actual / pred if pred > 0 else -np.inf
+        if flat and pred <= noise and ratio < 1e-4:
+            # a Hessian singular to rounding, a step the model cannot resolve, and rounding
+            # rejected it: a smaller step resolves less, so stop here
+            st.converged = st.stopped = True
+            st.message = "predicted decrease below rounding"
+            return
         if ratio < 0.25:
             st.radius = 0.25 * snorm
         elif ratio > 0.75 and snorm >= 0.99 * st.radius:
