@@ -10,8 +10,10 @@ double`` arrays, written as the shortest decimal that reads back as the same dou
   ``vilcli.model.DSModel.velocity`` (log-sum-exp responsibilities with its floor);
 - with a stiffness (``VIL_HAS_STIFFNESS`` is then 1): ``void vil_stiffness(const double
   *x, double *K, double *D)``, K(x) and D(x) row-major d x d, the arithmetic of
-  ``vilcli.stiffness.StiffnessField.at`` (the kernels ``vilcli.fast.kernels.kd3`` for
-  d = 3 and ``kd2`` for d = 2, after ``field_sigma``), statement by statement.
+  ``vilcli.stiffness.StiffnessField.at`` (the steps of the kernels
+  ``vilcli.fast.kernels.kd3`` for d = 3 and ``kd2`` for d = 2, after ``field_sigma``; the
+  isolated eigenvalue of d = 3 is picked from two cosines here, where ``isolated_eig3``
+  needs one, so the last bits may differ: within 1e-12 relative, tested).
 
 Output arguments may alias ``x``. The same inputs give a byte-identical header.
 """
