@@ -132,6 +132,18 @@ def _three_samples(path: Path) -> Path:
     return write_demos(path, DemoSet.from_demos([0.1 * np.arange(3)], [x], xdots=[v]))
 
 
+def _in_millimetres(model_path: Path, out: Path) -> Path:
+    """The same model recorded in mm (as `vil ingest --units mm` records it)."""
+    import dataclasses
+
+    from vilcli.artifacts.model import read_model, write_model
+
+    model, art = read_model(model_path)
+    summary = {k: v for k, v in art.summary.items() if k not in ("family", "units", "frame")}
+    write_model(out, dataclasses.replace(model, units="mm"), params={}, summary=summary)
+    return out
+
+
 def _rosbag_escaping(folder: Path) -> Path:
     from tests.support.mcap_writers import write_pose_stamped_rosbag2
 
@@ -203,6 +215,7 @@ def world(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     (d / "sim").mkdir()
     w["sim_model"], w["sim_stiffness"] = write_demo_model(d / "sim")
     w["scn"] = _yaml(d / "scn.yaml", SCENARIO)
+    w["mm_model"] = _in_millimetres(w["sim_model"], d / "mm-model.yaml")
     ok(vil("simulate", w["sim_model"], "--scenario", w["scn"], "-o", d / "run.yaml"))
     w["run"] = d / "run.yaml"
     _hostile_files(d, w)
@@ -457,6 +470,8 @@ CASES = [
                            "--mcap", "{mcap}"), 1, "{big_k}", "is above the limit 50000 N/m"),
     C(8, "stiffness-not-symmetric", ("simulate", "{sim_model}", "--scenario", "{skew_k}",
                                      "-o", "{out}"), 1, "{skew_k}", "must be symmetric"),
+    C(8, "model-in-mm", ("simulate", "{mm_model}", "--scenario", "{scn}", "-o", "{out}"), 1,
+      "{mm_model}", "needs a 3-D model in metres; this one is in 'mm'"),
     C(7, "alias-bomb-scenario", ("simulate", "{sim_model}", "--scenario", "{scn_bomb}", "-o",
                                  "{out}", "--mcap", "{mcap}"), 1, "{scn_bomb}",
       "expands to more than 100000 nodes"),

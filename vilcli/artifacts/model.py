@@ -73,3 +73,25 @@ def read_model(path: str | os.PathLike[str]) -> tuple[DSModel, Artifact]:
     except (InputError, SolverError) as exc:
         raise SchemaError(exc.message, path) from None
     return model, art
+
+
+def read_arm_model(path: str | os.PathLike[str]) -> tuple[DSModel, Artifact]:
+    """:func:`read_model` for the simulated arm: the model must be 3-D and in metres.
+
+    Raises:
+        InputError: a model of another dimension or length unit (naming the file).
+    """
+    from vilcli.errors import InputError
+
+    model, art = read_model(path)
+    if model.d != 3:
+        raise InputError(
+            f"the simulator needs a 3-D model in metres; this one is {model.d}-D", path
+        )
+    if model.units != "m":
+        raise InputError(
+            f"the simulator needs a 3-D model in metres; this one is in {model.units!r} "
+            "(vil ingest records --units and does not convert: fit demonstrations in m)",
+            path,
+        )
+    return model, art

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from vilcli.artifacts.model import read_model
+from vilcli.artifacts.model import read_arm_model
 from vilcli.artifacts.run import write_run
 from vilcli.artifacts.scenario import read_scenario
 from vilcli.artifacts.stiffness import read_stiffness_source
@@ -18,7 +18,7 @@ from vilcli.artifacts.store import (
     artifact_transaction,
     sha256_file,
 )
-from vilcli.errors import ConfigError, DivergedError, InputError, OutputError, UsageError, blame
+from vilcli.errors import ConfigError, DivergedError, OutputError, UsageError, blame
 from vilcli.fast.ds import velocity_function
 from vilcli.impedance.source import position_function
 from vilcli.sim.runner import ProgressFn, SimResult, simulate_with_response
@@ -137,11 +137,7 @@ def _simulate(req: SimulateRequest, notify: Notify, progress: ProgressFn | None)
             scenario = dataclasses.replace(scenario, duration=req.duration)
         except ConfigError as exc:
             raise UsageError(exc.message.removeprefix("duration: "), "--duration") from None
-    model, model_art = read_model(req.model)
-    if model.d != 3:
-        raise InputError(
-            f"the simulator needs a 3-D model in metres; this one is {model.d}-D", req.model
-        )
+    model, model_art = read_arm_model(req.model)
     stiff_fn, stiff_sha = None, None
     if req.stiffness is not None:
         stiff, manifest = read_stiffness_source(req.stiffness, model, model_art.payload_sha256)

@@ -31,7 +31,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from vilcli.errors import InputError, VilError
+from vilcli.errors import VilError
 
 if TYPE_CHECKING:
     from vilcli.ds.model import DSModel
@@ -69,18 +69,14 @@ class ModelBundle:
 
     @classmethod
     def from_file(cls, path: str | os.PathLike[str]) -> ModelBundle:
-        """Read a vil.model artifact; it must be 3-D (the simulator works in metres).
+        """Read a vil.model artifact; it must be 3-D and in metres (the simulator's units).
 
         Raises:
-            InputError, SchemaError: a bad or non-3-D model (naming the file).
+            InputError, SchemaError: a bad model, or one not 3-D in metres (naming the file).
         """
-        from vilcli.artifacts.model import read_model
+        from vilcli.artifacts.model import read_arm_model
 
-        model, art = read_model(path)
-        if model.d != 3:
-            raise InputError(
-                f"the simulator needs a 3-D model in metres; this one is {model.d}-D", path
-            )
+        model, art = read_arm_model(path)
         arrays = {k: np.array(v) for k, v in model.to_arrays().items()}
         return cls(art.payload_sha256, arrays, model.units, model.frame)
 
