@@ -137,9 +137,12 @@ def test_same_inputs_and_seed_give_identical_bytes(data: dict[str, Path], tmp_pa
     for sub in ("a", "b"):
         (tmp_path / sub).mkdir()
         ok(vil("fit", data["demos"], "-k", "3", "--seed", "1", "-o", tmp_path / sub / "m.yaml"))
-    for suffix in (".yaml", ".npz"):
-        a = (tmp_path / "a" / f"m{suffix}").read_bytes()
-        assert a == (tmp_path / "b" / f"m{suffix}").read_bytes(), suffix
+        lpv = tmp_path / sub / "lpv.yaml"
+        ok(vil("fit", data["demos"], "--method", "lpvds", "-o", lpv))
+    for name in ("m", "lpv"):  # (LPV-DS manifests held wall-clock stage times)
+        for suffix in (".yaml", ".npz"):
+            a = (tmp_path / "a" / f"{name}{suffix}").read_bytes()
+            assert a == (tmp_path / "b" / f"{name}{suffix}").read_bytes(), name + suffix
     assert manifest(tmp_path / "a" / "m.yaml")["params"]["seed"] == 1
     # another seed starts EM elsewhere: a different model (seed 0 vs 1 differ on this data)
     other = manifest(data["model"])

@@ -302,7 +302,8 @@ class FitResult:
         warnings: messages about the data or the choice of K for the user (e.g. K at the
             upper bound); the optimiser's state is in ``converged`` and ``message``.
         extra: the method's own figures for the manifest (LPV-DS: the Lyapunov choice,
-            clustering, certificate, solver and stage times).
+            clustering, certificate and solver; no timings: the manifest is the same bytes for
+            the same inputs).
         config: the FitConfig used.
     """
 
@@ -783,8 +784,7 @@ def _lpvds_result(
         "solver": res.solver,
         "solver_status": res.solver_status,
         "certificate_max_eig": res.certificate.max_eig,
-        "times": dict(res.times),
-    }
+    }  # (no stage times: the manifest holds what the inputs determine, byte for byte)
     return FitResult(
         model=model,
         method="lpvds",
