@@ -20,7 +20,7 @@ fit:
   # last part of every rollout (with 1e-6 it is 0.03 mm wide and the rollouts, which
   # arrive 0.2-0.5 mm off that line, stay with the wide middle component).
   reg_covar: 1.0e-4
-  # the optimiser (trust-region Newton) stops on convergence: 46 iterations here, well
+  # the optimiser (trust-region Newton) stops on convergence: 47 iterations here, well
   # within its default max_iter of 500
 stiffness:
   s_min: 50.0              # [N/m]
