@@ -47,8 +47,9 @@ ComponentsOpt = Annotated[
     typer.Option(
         "--components",
         "-k",
-        help="Number of Gaussians K, or 'auto' for BIC over 1..max-components on 25 samples "
-        "per demonstration [default: auto].",
+        help="Number of Gaussians K, or 'auto': SEDS by BIC over 1..max-components on 25 "
+        "samples per demonstration; lpvds (arc clustering) one segment per 8 samples of the "
+        "shortest demonstration, at most max-components [default: auto].",
         show_default=False,
     ),
 ]
@@ -63,7 +64,7 @@ LyapunovOpt = Annotated[
 MaxComponentsOpt = Annotated[
     int | None,
     typer.Option(
-        help="Largest K tried by --components auto [default: 15 (SEDS), 30 (lpvds)].",
+        help="Largest K of --components auto [default: 15 (SEDS), 30 (lpvds)].",
         show_default=False,
     ),
 ]
