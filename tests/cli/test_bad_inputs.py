@@ -210,6 +210,7 @@ def world(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     w["commas"] = d / "commas.csv"
     ok(vil("ingest", w["csv"], w["csv2"], "-o", d / "raw.yaml"))
     w["raw"] = d / "raw.yaml"
+    w["raw_yml"] = d / "raw.yml"  # (never written: raw.yaml owns raw.npz)
     ok(vil("fit", w["train"], "-k", "2", "-o", d / "model.yaml"))
     w["model"] = d / "model.yaml"
     (d / "sim").mkdir()
@@ -334,6 +335,8 @@ CASES = [
       "output manifest must end in .yaml or .yml"),
     C(2, "output-is-input", ("ingest", "{work}/out.yaml", "-o", "{out}"), 2, "{out}",
       "output would overwrite an input"),
+    C(2, "yml-beside-yaml", ("ingest", "{csv}", "-o", "{raw_yml}"), 2, "{raw_yml}",
+      "raw.yaml beside it owns the same payload raw.npz; choose another name or remove it"),
     C(8, "time-unit", ("ingest", "{csv}", "--time-unit", "h", "-o", "{out}"), 2,
       "--time-unit", "time_unit must be one of auto, s, ms, us, ns, not 'h'"),
     C(8, "split-gap-0", ("ingest", "{csv}", "--split-gap", "0", "-o", "{out}"), 2,

@@ -772,6 +772,13 @@ def check_output_path(
     p = Path(out)
     if p.suffix not in (".yaml", ".yml"):
         raise OutputError("output manifest must end in .yaml or .yml", p)
+    twin = p.with_suffix(".yml" if p.suffix == ".yaml" else ".yaml")
+    if twin.exists():  # NAME.yaml and NAME.yml would share NAME.npz
+        raise OutputError(
+            f"{twin.name} beside it owns the same payload {p.with_suffix('.npz').name}; "
+            "choose another name or remove it",
+            p,
+        )
     check_outputs(
         [p, p.with_suffix(".npz"), *side_files],
         dirs=list(side_dirs),
