@@ -6,6 +6,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from tests.support.data import REPO, assert_no_outputs, write_chatter_mcap
 from tests.support.mcap_writers import WriteOptions, write_pose_stamped_mcap
@@ -77,3 +78,21 @@ def test_bundled_examples_mcap_equals_csv(run_vil: Callable, tmp_path: Path) -> 
     assert m.n_demos == c.n_demos == 5
     np.testing.assert_allclose(m.x, c.x, atol=1e-9)  # CSV keeps 9 decimals
     np.testing.assert_allclose(m.t, c.t, atol=1e-9)
+
+
+def test_a_pipeline_source_that_is_not_there_names_the_pipeline(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from tests.support.data import vil
+
+    monkeypatch.chdir(tmp_path)  # the pipeline's sources are relative to the repository
+    pipe = REPO / "pipelines" / "paper-constraints.yaml"
+    r = vil("ingest", "-c", pipe, "-o", tmp_path / "d.yaml")
+    assert r.code == 1
+    assert r.err.strip() == (
+        f"error: examples/constraints-2d/*.csv: glob matches no file (a source in {pipe}, "
+        "where paths are relative to the working directory, not to the file)"
+    )
+    assert not (tmp_path / "d.yaml").exists()
+    r = vil("ingest", "nothere*.csv", "-o", tmp_path / "d.yaml")  # given: no hint
+    assert r.err.strip() == "error: nothere*.csv: glob matches no file"

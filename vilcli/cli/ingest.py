@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Annotated
 
@@ -107,7 +109,7 @@ def ingest_cmd(
     cfg, origins = stage_config(
         IngestConfig, config, "ingest", values, options={"sources": "SOURCES"}
     )
-    with origins.blame():
+    with origins.blame(), _sources_of(config if not sources else None):
         done = run_ingest(cfg, output)
     warn(done.warnings)
     for stats in done.stats:
@@ -117,6 +119,27 @@ def ingest_cmd(
         f"wrote {done.output}: {d.n_demos} demonstrations, {d.n_samples} samples, d={d.dim} "
         f"[{d.units}], attractor {[round(float(v), 6) for v in d.attractor()]}"
     )
+
+
+#: The errors of a source that is not there (vilcli.data.sources.expand_sources).
+_MISSING = ("glob matches no file", "no such file or folder")
+
+
+@contextmanager
+def _sources_of(pipeline: Path | None) -> Iterator[None]:
+    """Say where a missing source came from when it was read from a pipeline file."""
+    from vilcli.errors import InputError
+
+    try:
+        yield
+    except InputError as exc:
+        if pipeline is None or exc.message not in _MISSING:
+            raise
+        raise InputError(
+            f"{exc.message} (a source in {pipeline}, where paths are relative to the working "
+            "directory, not to the file)",
+            exc.path,
+        ) from None
 
 
 def register(app: typer.Typer) -> None:
