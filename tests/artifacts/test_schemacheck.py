@@ -99,3 +99,35 @@ def test_an_invalid_document_still_gets_jsonschema_s_message() -> None:
         store.validate(
             {"schema": "vil.pipeline", "version": "one"}, "vil.pipeline.schema.json", None
         )
+
+
+def test_another_kind_of_file_is_named_not_listed_field_by_field() -> None:
+    model = yaml.safe_load((REPO / "pipelines/lasa.yaml").read_text())
+    with pytest.raises(SchemaError) as exc:
+        store.validate(model, "vil.scenario.schema.json", "p.yaml")
+    assert str(exc.value) == "p.yaml: is a 'vil.pipeline' file, expected vil.scenario"
+    with pytest.raises(SchemaError) as exc:
+        store.validate({"version": 1}, "vil.pipeline.schema.json", "p.yaml")
+    assert str(exc.value) == "p.yaml: is not a vil.pipeline file (no 'schema' key)"
+    with pytest.raises(SchemaError) as exc:
+        store.validate([1, 2], "vil.pipeline.schema.json", "p.yaml")
+    assert str(exc.value) == "p.yaml: is not a vil.pipeline file (not a YAML mapping)"
+    with pytest.raises(SchemaError) as exc:
+        store.validate({"schema": ["x"] * 100}, "vil.pipeline.schema.json", "p.yaml")
+    assert str(exc.value).startswith("p.yaml: is a ['x', 'x',")
+    assert len(str(exc.value)) < 120
+
+
+def test_a_schema_error_quotes_a_long_value_cut_short() -> None:
+    doc = {"schema": "vil.pipeline", "version": 1, "fit": list(range(1000))}
+    with pytest.raises(SchemaError) as exc:
+        store.validate(doc, "vil.pipeline.schema.json", None)
+    message = str(exc.value)
+    assert message.startswith("fit: [0, 1, 2, 3,") and message.endswith(
+        "... is not of type 'object'"
+    )
+    assert len(message) < 100
+    scenario = {"schema": "vil.scenario", "version": 2, "name": "x" * 1000, "duration": 1.0}
+    with pytest.raises(SchemaError) as exc:  # anyOf of required keys: which ones
+        store.validate(scenario, "vil.scenario.schema.json", None)
+    assert str(exc.value) == "(top level): needs 'start' or 'q_start'"

@@ -228,6 +228,7 @@ def _hostile_files(d: Path, w: dict[str, Path]) -> None:
     w["edited"] = edited
     w["bomb"] = _yaml(d / "bomb.yaml", ALIAS_BOMB)
     w["scn_bomb"] = _yaml(d / "scn-bomb.yaml", ALIAS_BOMB.replace("vil.pipeline", "vil.scenario"))
+    w["no_start"] = _yaml(d / "no-start.yaml", {k: v for k, v in SCENARIO.items() if k != "start"})
     diag = {"mode": "constant", "diagonal": [-300.0, -300.0, -300.0]}
     w["neg_k"] = _yaml(d / "neg-k.yaml", {**SCENARIO, "stiffness": diag})
     big = {"mode": "constant", "diagonal": [1e9, 1e9, 1e9]}
@@ -390,6 +391,8 @@ CASES = [
       "{pipe_seed}", "seed must be an integer in [0, 4294967295], not 5000000000"),
     C(7, "alias-bomb-pipeline", ("fit", "{train}", "-c", "{bomb}", "-o", "{out}"), 1,
       "{bomb}", "expands to more than 100000 nodes"),
+    C(10, "scenario-as-pipeline", ("fit", "{train}", "-c", "{scn}", "-o", "{out}"), 1,
+      "{scn}", "is a 'vil.scenario' file, expected vil.pipeline"),
     C(2, "plots-is-a-file", ("fit", "{train}", "-o", "{out}", "--plots", "{csv}"), 2,
       "{csv}", "the figures folder is a file"),
     C(10, "bad-input-leaves-no-new-plots-folder",
@@ -457,6 +460,12 @@ CASES = [
                            "--mcap", "{mcap}"), 1, "{big_k}", "is above the limit 50000 N/m"),
     C(8, "stiffness-not-symmetric", ("simulate", "{sim_model}", "--scenario", "{skew_k}",
                                      "-o", "{out}"), 1, "{skew_k}", "must be symmetric"),
+    C(10, "model-as-scenario", ("simulate", "{sim_model}", "--scenario", "{sim_model}", "-o",
+                                "{out}"), 1, "{sim_model}",
+      "is a 'vil.model' file, expected vil.scenario"),
+    C(8, "scenario-without-start", ("simulate", "{sim_model}", "--scenario", "{no_start}",
+                                    "-o", "{out}"), 1, "{no_start}",
+      "(top level): needs 'start' or 'q_start'"),
     C(7, "alias-bomb-scenario", ("simulate", "{sim_model}", "--scenario", "{scn_bomb}", "-o",
                                  "{out}", "--mcap", "{mcap}"), 1, "{scn_bomb}",
       "expands to more than 100000 nodes"),

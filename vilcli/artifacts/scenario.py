@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import os
 
-from vilcli.artifacts.store import load_yaml, validate
+from vilcli.artifacts.store import check_kind, load_yaml, validate
 from vilcli.errors import ConfigError
 from vilcli.sim.scenario import SCHEMA_VERSION, Scenario
 
@@ -19,17 +19,18 @@ def read_scenario(path: str | os.PathLike[str]) -> Scenario:
     Raises:
         InputError: missing or unreadable file, invalid YAML.
         ConfigError: a newer version, or a value the scenario cannot take (naming the key).
-        SchemaError: the file does not match ``vil.scenario.schema.json``.
+        SchemaError: not a scenario file (another kind, or no ``schema`` field), or the
+            file does not match ``vil.scenario.schema.json``.
     """
     doc = load_yaml(path, "scenario file")
-    if isinstance(doc, dict):
-        version = doc.get("version")
-        if not isinstance(version, int) or isinstance(version, bool) or version < 1:
-            raise ConfigError("version: must be a positive integer", path)
-        if version > SCHEMA_VERSION:
-            raise ConfigError(
-                f"scenario version {version} is newer than this vilcli reads ({SCHEMA_VERSION})",
-                path,
-            )
+    check_kind(doc, "vil.scenario", path)
+    version = doc.get("version")
+    if not isinstance(version, int) or isinstance(version, bool) or version < 1:
+        raise ConfigError("version: must be a positive integer", path)
+    if version > SCHEMA_VERSION:
+        raise ConfigError(
+            f"scenario version {version} is newer than this vilcli reads ({SCHEMA_VERSION})",
+            path,
+        )
     validate(doc, "vil.scenario.schema.json", path)
     return Scenario.from_dict(doc, path)

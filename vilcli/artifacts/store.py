@@ -166,11 +166,65 @@ def validate(document: Any, schema_id: str, path: str | os.PathLike[str] | None)
     with contextlib.suppress(Unsupported):
         if _checker().conforms(document, schema_id):
             return
+    kind = _schema_kind(schema_id)
+    if kind is not None:  # another kind of file: say so rather than list its fields
+        check_kind(document, kind, path)
     errors = sorted(_validator(schema_id).iter_errors(document), key=lambda e: list(e.path))
     if errors:
         err = errors[0]
         where = "/".join(str(p) for p in err.absolute_path) or "(top level)"
-        raise SchemaError(f"{where}: {err.message}", path)
+        raise SchemaError(f"{where}: {_schema_message(err)}", path)
+
+
+#: Longest rendering of a value in a schema error message (longer ones end in "...").
+INSTANCE_MAX_CHARS = 60
+
+
+def short_repr(value: Any, limit: int = INSTANCE_MAX_CHARS) -> str:
+    """``repr(value)``, cut to ``limit`` characters (ending in "...") when longer."""
+    shown = repr(value)
+    return shown if len(shown) <= limit else shown[: max(limit - 3, 0)] + "..."
+
+
+def _schema_message(err: Any) -> str:
+    """jsonschema's message for ``err``, with the value it quotes cut short, and "needs
+    'start' or 'q_start'" for an ``anyOf`` of required keys (instead of quoting the
+    whole document as "not valid under any of the given schemas")."""
+    subs = list(err.context or ())
+    if err.validator == "anyOf" and subs and all(e.validator == "required" for e in subs):
+        inst = err.instance if isinstance(err.instance, dict) else {}
+        missing = [k for e in subs for k in e.validator_value if k not in inst]
+        if missing:
+            return "needs " + " or ".join(repr(k) for k in missing)
+    message = str(err.message)
+    shown = repr(err.instance)
+    if len(shown) > INSTANCE_MAX_CHARS:  # never the whole document in the message
+        message = message.replace(shown, short_repr(err.instance))
+    return message
+
+
+def check_kind(document: Any, kind: str, path: str | os.PathLike[str] | None) -> None:
+    """Check that a YAML document is a mapping whose ``schema`` field is ``kind``.
+
+    Raises:
+        SchemaError: not a mapping, no ``schema`` field, or another kind of file (named:
+            "is a 'vil.model' file, expected vil.scenario").
+    """
+    if not isinstance(document, dict):
+        raise SchemaError(f"is not a {kind} file (not a YAML mapping)", path)
+    if "schema" not in document:
+        raise SchemaError(f"is not a {kind} file (no 'schema' key)", path)
+    found = document["schema"]
+    if not (isinstance(found, str) and found == kind):
+        raise SchemaError(f"is a {short_repr(found)} file, expected {kind}", path)
+
+
+def _schema_kind(schema_id: str) -> str | None:
+    """The kind a schema requires of its documents (its ``schema`` property's ``const``)."""
+    schema = _schemas().get(schema_id)
+    prop = ((schema or {}).get("properties") or {}).get("schema")
+    kind = prop.get("const") if isinstance(prop, dict) else None
+    return kind if isinstance(kind, str) else None
 
 
 # --------------------------------------------------------------------------- arrays
