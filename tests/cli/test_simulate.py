@@ -412,6 +412,34 @@ def test_mcap_path_must_end_in_mcap(sim: dict[str, Any], tmp_path: Path) -> None
     assert_nothing_written(tmp_path, "run")
 
 
+def test_video_format_and_size_are_checked_before_any_input_is_read(
+    sim: dict[str, Any], tmp_path: Path
+) -> None:
+    scn = write_scenario(tmp_path / "scn.yaml", scenario("constant"))
+    missing = tmp_path / "no-model.yaml"  # were it read first, the error would name it
+    out = ["-o", tmp_path / "run.yaml"]
+    r = vil("simulate", missing, "--scenario", scn, *out, "--video", tmp_path / "run.avi")
+    assert error_line(r, "--video") == "format '.avi' not supported (use .mp4, .gif or a folder)"
+    assert r.code == 2
+    r = vil("simulate", missing, "--scenario", scn, *out, "--video", tmp_path / "run.mp4",
+            "--video-size", "321x180")  # fmt: skip
+    assert error_line(r, "--video-size") == "MP4 needs an even width and height, got 321x180"
+    assert r.code == 2
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["scn.yaml"]
+
+
+def test_a_video_suffix_in_capitals_is_a_file(sim: dict[str, Any], tmp_path: Path) -> None:
+    """``--video run.GIF`` is a GIF file, as ``run.gif`` (it was taken for a folder)."""
+    scn = write_scenario(tmp_path / "scn.yaml", scenario("constant", duration=0.2))
+    gif = tmp_path / "run.GIF"
+    r = vil("simulate", sim["model"], "--scenario", scn, "-o", tmp_path / "run.yaml",
+            "--video", gif, "--video-size", "64x48", "--video-fps", "10")  # fmt: skip
+    if r.code != 0 and "OpenGL" in r.err:  # pragma: no cover - no Mesa EGL/OSMesa here
+        pytest.skip(f"no offscreen OpenGL here: {r.err}")
+    ok(r)
+    assert gif.is_file() and gif.read_bytes()[:6] == b"GIF89a"
+
+
 # =========================================================================== divergence
 def test_negative_stiffness_is_refused_before_running(sim: dict[str, Any], tmp_path: Path) -> None:
     """K = diag(-5000) would push the tool away from the reference (and get no damping):

@@ -296,25 +296,19 @@ def render_video(
             OpenGL.
     """
     out = Path(path)
-    suffix = out.suffix.lower()
-    if suffix not in (".gif", ".mp4", ""):
-        raise ConfigError(
-            f"video format {suffix!r} not supported (use .mp4, .gif or a folder)", out
-        )
+    try:
+        fmt = video_format(out)
+        ffmpeg = mp4_encoder(width, height) if fmt == "mp4" else None
+    except ConfigError as exc:
+        raise ConfigError(exc.message, out) from None
     if not (math.isfinite(fps) and fps > 0) or width < 16 or height < 16:
         raise ConfigError(f"video size {width}x{height} at {fps} fps is not valid", out)
-    ffmpeg = ffmpeg_executable() if suffix == ".mp4" else None
-    if suffix == ".mp4":
-        if ffmpeg is None:
-            raise ConfigError("no MP4 encoder here (install imageio-ffmpeg); write a .gif", out)
-        if width % 2 or height % 2:
-            raise ConfigError(f"MP4 needs an even width and height, got {width}x{height}", out)
     frames = render_frames(
         run, fps=fps, width=width, height=height, arm=arm, camera=camera, style=style
     )
-    if suffix == ".gif":
+    if fmt == "gif":
         _write_gif(frames, out, fps)
-    elif suffix == ".mp4":
+    elif fmt == "mp4":
         assert ffmpeg is not None
         write_mp4(frames, out, fps, width, height, ffmpeg)
     else:
@@ -357,6 +351,46 @@ def render_still(
     buf = io.BytesIO()
     Image.fromarray(frame).save(buf, format="PNG", optimize=False)
     return buf.getvalue()
+
+
+#: The video formats, by the suffix of the path (any case); no suffix: a folder of PNGs.
+VIDEO_FORMATS = {".mp4": "mp4", ".gif": "gif", "": "frames"}
+
+
+def video_format(path: str | os.PathLike[str]) -> str:
+    """The format a video path asks for: ``"mp4"``, ``"gif"`` or ``"frames"`` (a folder).
+
+    Cheap (no rendering, no file access): callers check it before any work.
+
+    Raises:
+        ConfigError: another suffix (``field="video"``, no path).
+    """
+    suffix = Path(path).suffix.lower()
+    fmt = VIDEO_FORMATS.get(suffix)
+    if fmt is None:
+        raise ConfigError(
+            f"format {suffix!r} not supported (use .mp4, .gif or a folder)", field="video"
+        )
+    return fmt
+
+
+def mp4_encoder(width: int, height: int) -> str:
+    """The ffmpeg binary that will encode an MP4 of ``width`` x ``height`` frames [px].
+
+    Raises:
+        ConfigError: no encoder here (``field="video"``), or an odd width or height, which
+            yuv420p cannot hold (``field="video_size"``); no path.
+    """
+    ffmpeg = ffmpeg_executable()
+    if ffmpeg is None:
+        raise ConfigError(
+            "no MP4 encoder here (install imageio-ffmpeg); write a .gif", field="video"
+        )
+    if width % 2 or height % 2:
+        raise ConfigError(
+            f"MP4 needs an even width and height, got {width}x{height}", field="video_size"
+        )
+    return ffmpeg
 
 
 def ffmpeg_executable() -> str | None:

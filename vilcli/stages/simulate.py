@@ -100,7 +100,7 @@ def run_simulate(
     inputs = [req.model, req.scenario] + ([req.stiffness] if req.stiffness else [])
     if req.mcap is not None and req.mcap.suffix != ".mcap":
         raise OutputError("the run log must end in .mcap", req.mcap)
-    video_dir = req.video is not None and req.video.suffix not in (".mp4", ".gif")
+    video_dir = _video_format(req) == "frames"
     side_files = [p for p in (req.mcap, None if video_dir else req.video) if p is not None]
     with artifact_transaction(
         req.output,
@@ -120,6 +120,27 @@ def run_simulate(
         }
         write_run(tx, run.result, params=params, inputs=[*inputs, req.model.with_suffix(".npz")])
     return SimulateOutcome(req.output, run.result, (*side_files, *figures))
+
+
+#: The option behind each video parameter (:func:`vilcli.sim.video.video_format`).
+_VIDEO_OPTIONS = {"video": "--video", "video_size": "--video-size"}
+
+
+def _video_format(req: SimulateRequest) -> str | None:
+    """The format of ``--video`` (None: no video), checked before any input is read: an
+    unknown suffix, no MP4 encoder or an odd MP4 frame size is a UsageError naming the
+    option (exit 2), not a failure after the whole simulation."""
+    if req.video is None:
+        return None
+    from vilcli.sim.video import mp4_encoder, video_format
+
+    try:
+        fmt = video_format(req.video)
+        if fmt == "mp4":
+            mp4_encoder(*req.video_size)
+    except ConfigError as exc:
+        raise UsageError(exc.message, _VIDEO_OPTIONS.get(exc.field or "", "--video")) from None
+    return fmt
 
 
 @dataclass(frozen=True)
