@@ -242,6 +242,7 @@ def _hostile_files(d: Path, w: dict[str, Path]) -> None:
     w["edited"] = edited
     w["bomb"] = _yaml(d / "bomb.yaml", ALIAS_BOMB)
     w["scn_bomb"] = _yaml(d / "scn-bomb.yaml", ALIAS_BOMB.replace("vil.pipeline", "vil.scenario"))
+    w["no_start"] = _yaml(d / "no-start.yaml", {k: v for k, v in SCENARIO.items() if k != "start"})
     diag = {"mode": "constant", "diagonal": [-300.0, -300.0, -300.0]}
     w["neg_k"] = _yaml(d / "neg-k.yaml", {**SCENARIO, "stiffness": diag})
     big = {"mode": "constant", "diagonal": [1e9, 1e9, 1e9]}
@@ -406,6 +407,8 @@ CASES = [
       "{pipe_seed}", "seed must be an integer in [0, 4294967295], not 5000000000"),
     C(7, "alias-bomb-pipeline", ("fit", "{train}", "-c", "{bomb}", "-o", "{out}"), 1,
       "{bomb}", "expands to more than 100000 nodes"),
+    C(10, "scenario-as-pipeline", ("fit", "{train}", "-c", "{scn}", "-o", "{out}"), 1,
+      "{scn}", "is a 'vil.scenario' file, expected vil.pipeline"),
     C(2, "plots-is-a-file", ("fit", "{train}", "-o", "{out}", "--plots", "{csv}"), 2,
       "{csv}", "the figures folder is a file"),
     C(10, "bad-input-leaves-no-new-plots-folder",
@@ -475,6 +478,12 @@ CASES = [
                                      "-o", "{out}"), 1, "{skew_k}", "must be symmetric"),
     C(8, "model-in-mm", ("simulate", "{mm_model}", "--scenario", "{scn}", "-o", "{out}"), 1,
       "{mm_model}", "needs a 3-D model in metres; this one is in 'mm'"),
+    C(10, "model-as-scenario", ("simulate", "{sim_model}", "--scenario", "{sim_model}", "-o",
+                                "{out}"), 1, "{sim_model}",
+      "is a 'vil.model' file, expected vil.scenario"),
+    C(8, "scenario-without-start", ("simulate", "{sim_model}", "--scenario", "{no_start}",
+                                    "-o", "{out}"), 1, "{no_start}",
+      "(top level): needs 'start' or 'q_start'"),
     C(7, "alias-bomb-scenario", ("simulate", "{sim_model}", "--scenario", "{scn_bomb}", "-o",
                                  "{out}", "--mcap", "{mcap}"), 1, "{scn_bomb}",
       "expands to more than 100000 nodes"),
@@ -492,6 +501,9 @@ CASES = [
     C(3, "video-is-a-file", ("simulate", "{sim_model}", "--scenario", "{scn}", "-o", "{out}",
                              "--mcap", "{mcap}", "--video", "{work}/frames"), 2,
       "{work}/frames", "output path is a file (a folder is written here)", _file_at("frames")),
+    C(8, "video-format-unknown", ("simulate", "{sim_model}", "--scenario", "{scn}", "-o",
+                                  "{out}", "--video", "{work}/v.avi"), 2, "--video",
+      "format '.avi' not supported (use .mp4, .gif or a folder)"),
     C(2, "npz-is-a-folder", ("simulate", "{sim_model}", "--scenario", "{scn}", "-o",
                              "{work}/new.yaml"), 2, "{work}/new.npz", "output path is a folder",
       _folder_at("new.npz")),
