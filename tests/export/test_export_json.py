@@ -90,7 +90,9 @@ def test_tampered_documents_are_refused(case: Case) -> None:
         "shape": lambda d: d["velocity"]["arrays"]["priors"].__setitem__("shape", [99]),
         "'A' is a required property": lambda d: d["velocity"]["arrays"].pop("A"),
         "not valid": lambda d: d["velocity"]["arrays"]["A"].__setitem__("data", "x"),
-        "'vil.export' was expected": lambda d: d.__setitem__("schema", "vil.model"),
+        "is a 'vil.model' file, expected vil.export": lambda d: d.__setitem__(
+            "schema", "vil.model"
+        ),
         "components": lambda d: d["stiffness"]["components"]["cov"]["data"][0][0].__setitem__(
             0, 7.0
         ),
