@@ -86,7 +86,7 @@ CODE := $(shell find vilcli -name '*.py' -o -name '*.xml') pyproject.toml
 
 REPORT := out/REPORT.md out/REPORT.html out/REPORT-arm.png
 # The stages run in a sub-make beside a fork server (tools/forkserver.py): a stage's process
-# is forked from one that imported numpy, typer, vilcli, cvxpy, matplotlib, numba and
+# is forked from one that imported numpy, typer, vilcli, scipy, matplotlib, numba and
 # mujoco once, where a fresh one spends 0.5-3 s on them (the same outputs, byte for byte).
 # FORKSERVER=0: a fresh process per stage. Not for `make -n` (it would run the sub-make).
 FORKSERVER ?= 1

@@ -17,6 +17,7 @@ from vilcli.cli._common import (
     stage_config,
     warn,
 )
+from vilcli.errors import InputError
 
 SourcesArg = Annotated[
     list[str] | None,
@@ -128,8 +129,6 @@ _MISSING = ("glob matches no file", "no such file or folder")
 @contextmanager
 def _sources_of(pipeline: Path | None) -> Iterator[None]:
     """Say where a missing source came from when it was read from a pipeline file."""
-    from vilcli.errors import InputError
-
     try:
         yield
     except InputError as exc:
