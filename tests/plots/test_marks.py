@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from matplotlib.figure import Figure
 
-from vilcli.plots.marks import along, decades, ends_first, sparse, y_scale
+from vilcli.plots.marks import along, decades, ends_first, sparse, streamlines, y_scale
 
 
 def _inside(points: np.ndarray, center: np.ndarray, shape: np.ndarray) -> np.ndarray:
@@ -63,3 +63,25 @@ def test_log_axis_only_over_a_decade() -> None:
     assert y_scale(ax, np.array([0.0, 1e-3, 1.0])) == "symlog"
     assert decades(np.array([0.0, -1.0])) == 0.0
     assert decades(np.array([1e-3, 1.0])) == pytest.approx(3.0)
+
+
+def test_streamlines_have_one_head_per_line_along_the_flow() -> None:
+    """A rotation field: the lines are matplotlib's, no arrow patch is added, and each line
+    gets one head at its middle pointing along the flow (within the line's discretisation)."""
+    fig = Figure(figsize=(4, 4), dpi=100)
+    ax = fig.add_subplot()
+    g = np.linspace(-1.0, 1.0, 40)
+    xx, yy = np.meshgrid(g, g)
+    lines = streamlines(ax, g, g, -yy, xx, density=0.8, arrowsize=0.7, linewidth=0.6)
+    segs = [s for s in lines.get_segments() if len(s) >= 2]
+    assert len(segs) >= 10
+    assert not ax.patches  # no FancyArrowPatch per line
+    (heads,) = ax.collections[-1:]
+    at = heads.get_offsets()
+    uv = np.column_stack([heads.U, heads.V])
+    assert len(at) == len(segs)
+    flow = np.column_stack([-at[:, 1], at[:, 0]])
+    cos = np.sum(uv * flow, axis=1) / (np.hypot(*uv.T) * np.hypot(*flow.T))
+    assert np.min(cos) > 0.99
+    head_dots = (4.0 * 0.7 + 0.6) * 100 / 72.0  # as long as streamplot's -|> head
+    np.testing.assert_allclose(np.hypot(*uv.T), head_dots, rtol=1e-12)

@@ -19,6 +19,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from vilcli.plots.marks import streamlines
+
 if TYPE_CHECKING:
     from vilcli.data.demoset import DemoSet
     from vilcli.ds.model import DSModel
@@ -147,7 +149,7 @@ def _streamlines(
         pos = ax.get_position()
         sides = (pos.width * fw, pos.height * fh)
         density = tuple(style.density * min(1.0, s / style.full_density_in) for s in sides)
-    ax.streamplot(g1, g2, u, v, density=density, color="0.6", linewidth=0.6, arrowsize=0.7)
+    streamlines(ax, g1, g2, u, v, density=density, color="0.6", linewidth=0.6, arrowsize=0.7)
     ax.plot([], [], color="0.6", lw=0.8, label="learned DS (streamlines)")
 
 

@@ -20,6 +20,8 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from vilcli.plots.marks import streamlines
+
 
 class QuadraticLyapunovModel(Protocol):
     """What the figures need of a model."""
@@ -78,7 +80,7 @@ def draw_lyapunov(
     q = np.stack([m1.ravel(), m2.ravel()], axis=1)
     f = model.velocity(q)
     u1, u2 = f[:, 0].reshape(m1.shape), f[:, 1].reshape(m1.shape)
-    ax.streamplot(g1, g2, u1, u2, density=density, color="0.65", linewidth=0.5, arrowsize=0.6)
+    streamlines(ax, g1, g2, u1, u2, density=density, color="0.65", linewidth=0.5, arrowsize=0.6)
     y = q - att[None, :]
     v = np.einsum("ni,ij,nj->n", y, p, y).reshape(m1.shape)
     vmax = float(v.max())

@@ -186,3 +186,51 @@ def y_scale(ax: Axes, values: np.ndarray, *, min_decades: float = 1.0) -> str:
         ax.yaxis.set_major_formatter(LogFormatterSciNotation(labelOnlyBase=False))
         ax.yaxis.set_minor_formatter(NullFormatter())
     return scale
+
+
+def streamlines(
+    ax: Axes,
+    g1: np.ndarray,
+    g2: np.ndarray,
+    u: np.ndarray,
+    v: np.ndarray,
+    *,
+    density: float | tuple[float, float] = 1.0,
+    color: str = "0.6",
+    linewidth: float = 0.6,
+    arrowsize: float = 0.7,
+) -> Any:
+    """Streamlines of the grid field (u, v) (len(g2), len(g1)) over the grid g1 x g2, with
+    one arrowhead at the middle of each line; returns the lines' ``LineCollection``.
+
+    matplotlib's ``streamplot`` traces the lines (the same lines); the arrowheads are one
+    ``quiver`` instead of one ``FancyArrowPatch`` per line, which matplotlib lays out one by
+    one (two thirds of the cost of a streamline panel). A head is as long and as wide as
+    ``streamplot``'s ``-|>`` head of the same ``arrowsize`` (0.4 and 2 x 0.2 of a mutation
+    scale of 10 arrowsize points, plus its outline of ``linewidth``), with its tip where
+    ``streamplot`` puts it (half a step past the middle of the line), along the line.
+    """
+    sp = ax.streamplot(
+        g1, g2, u, v, density=density, color=color, linewidth=linewidth, num_arrows=0
+    )
+    tails, dirs = [], []
+    for seg in sp.lines.get_segments():
+        if len(seg) < 2:
+            continue
+        step = np.hypot(*np.diff(seg, axis=0).T)
+        s = np.cumsum(step)
+        i = min(int(np.searchsorted(s, 0.5 * s[-1])), len(seg) - 2)
+        d = seg[i + 1] - seg[i]
+        if np.hypot(*d) > 0.0:
+            tails.append(seg[i] + 0.5 * d)
+            dirs.append(d / np.hypot(*d))
+    if tails:
+        head = (4.0 * arrowsize + linewidth) * ax.figure.dpi / 72.0  # [dots]
+        at, uv = np.array(tails), np.array(dirs)
+        ax.quiver(
+            at[:, 0], at[:, 1], uv[:, 0] * head, uv[:, 1] * head, angles="xy",
+            scale_units="dots", scale=1.0, units="dots", width=head / 4.0,
+            headwidth=4.0, headlength=4.0, headaxislength=4.0, minlength=0.0, minshaft=0.0,
+            pivot="tip", color=color, linewidth=0.0, zorder=sp.lines.get_zorder(),
+        )  # fmt: skip
+    return sp.lines
