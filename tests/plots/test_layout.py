@@ -108,3 +108,34 @@ def test_the_3d_view_does_not_clip_its_marks() -> None:
     lay.finish_view3d(layout, ["x1", "x2", "x3"])
     marks = [*ax.lines, *ax.collections]
     assert len(marks) == 2 and not any(m.get_clip_on() for m in marks)
+
+
+@pytest.mark.parametrize(("top_in", "gap_in", "sharex"), [(0.6, 0.5, False), (0.4, 0.4, True)])
+def test_stacked_panels_keep_their_text_inside_the_figure_and_apart(
+    top_in: float, gap_in: float, sharex: bool
+) -> None:
+    """Panels with a title, y label, log ticks and an x label (as the run figures have):
+    every panel's extent with its text lies inside the figure, and two panels' extents
+    do not overlap."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(7.0, 6.0), dpi=100)
+    FigureCanvasAgg(fig)
+    axes = lay.stack_panels(fig, 3, top_in=top_in, gap_in=gap_in, sharex=sharex)
+    t = np.linspace(0.0, 22.0, 200)
+    for i, ax in enumerate(axes):
+        ax.plot(t, np.exp(-t) + 1e-9)
+        ax.set_yscale("log")
+        ax.set_ylabel("error [m]")
+        ax.set_title(f"panel {i}: eigenvalues of K", fontsize=10)
+    axes[-1].set_xlabel("time [s]")
+    if top_in >= 0.6:
+        fig.suptitle("a figure title")
+    renderer = fig.canvas.get_renderer()
+    boxes = [ax.get_tightbbox(renderer) for ax in axes]
+    page = fig.bbox
+    for b in boxes:
+        assert b.x0 >= page.x0 and b.y0 >= page.y0 and b.x1 <= page.x1 and b.y1 <= page.y1
+    for upper, lower in itertools.pairwise(boxes):
+        assert lower.y1 <= upper.y0 + 1.0  # (1 px of antialiasing)

@@ -286,3 +286,35 @@ def title(layout: SpatialLayout, text: str, fontsize: float = 12) -> None:
     """The figure title, in the band above the panels."""
     fh = layout.fig.get_size_inches()[1]
     layout.fig.suptitle(text, fontsize=fontsize, y=1.0 - 0.1 / fh, va="top")
+
+
+def stack_panels(
+    fig: Figure,
+    n: int,
+    *,
+    top_in: float,
+    gap_in: float,
+    ratios: Sequence[float] | None = None,
+    sharex: bool = False,
+    margins_in: tuple[float, float, float] = (0.8, 0.15, 0.5),
+) -> list[Axes]:
+    """n panels stacked on fixed margins [in]: ``top_in`` above the first (its title and
+    the figure's), ``gap_in`` between two (a title, tick labels), ``margins_in`` = (left:
+    y ticks and label, right, bottom: x ticks and label); ``ratios`` their heights.
+
+    Fixed margins rather than matplotlib's constrained layout, which lays all text out
+    once more per draw (about a third of the cost of a figure of line plots).
+    """
+    width, height = fig.get_size_inches()
+    left_in, right_in, bottom_in = margins_in
+    mean_h = (height - top_in - bottom_in - (n - 1) * gap_in) / n
+    grid = {
+        "left": left_in / width,
+        "right": 1.0 - right_in / width,
+        "bottom": bottom_in / height,
+        "top": 1.0 - top_in / height,
+        "hspace": gap_in / mean_h,
+    }
+    axes = fig.subplots(n, 1, sharex=sharex, squeeze=False, height_ratios=ratios,
+                        gridspec_kw=grid)  # fmt: skip
+    return list(axes[:, 0])

@@ -15,6 +15,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from vilcli.plots import layout as lay
+
 if TYPE_CHECKING:
     from vilcli.sim.runner import SimResult
 
@@ -29,7 +31,7 @@ STYLES: dict[str, dict[str, Any]] = {
 def _figure(width: float, height: float) -> Any:
     from matplotlib.figure import Figure
 
-    return Figure(figsize=(width, height), layout="constrained")
+    return Figure(figsize=(width, height))
 
 
 def _style(label: str, k: int) -> dict[str, Any]:
@@ -75,7 +77,7 @@ def plot_tracking_error(
     whole run on a log axis (the slow approach and the hold at the goal). Disturbance
     windows are shaded."""
     fig = _figure(8.0, 6.6)
-    ax_z, ax_all = fig.subplots(2, 1, height_ratios=(1.25, 1.0))
+    ax_z, ax_all = lay.stack_panels(fig, 2, top_in=0.6, gap_in=0.5, ratios=(1.25, 1.0))
     first = next(iter(runs.values()))
     t_end = max(float(r.t[-1]) for r in runs.values())
     zoom = min(zoom_s, t_end)
@@ -119,7 +121,7 @@ def plot_impulse_response(
     same x(0)). Disturbance windows are shaded.
     """
     fig = _figure(7.0, 5.6)
-    ax_p, ax_a = fig.subplots(2, 1, sharex=True)
+    ax_p, ax_a = lay.stack_panels(fig, 2, top_in=0.45, gap_in=0.2, sharex=True)
     first = next(iter(runs.values()))
     sel = first.t <= t_max
     ax_p.plot(first.t[sel], first.x_ref[sel, axis], label="reference", **STYLES["reference"])
@@ -157,7 +159,7 @@ def plot_stiffness_eigenvalues(
 ) -> Path:
     """Eigenvalues s_1 <= s_2 <= s_3 of K [N/m] over time, one panel per run."""
     fig = _figure(7.0, 2.2 + 1.6 * len(runs))
-    axes = fig.subplots(len(runs), 1, sharex=True, squeeze=False)[:, 0]
+    axes = lay.stack_panels(fig, len(runs), top_in=0.4, gap_in=0.4, sharex=True)
     for ax, (label, run) in zip(axes, runs.items(), strict=True):
         ks = 0.5 * (run.K + np.swapaxes(run.K, 1, 2))
         eig = np.linalg.eigvalsh(ks)

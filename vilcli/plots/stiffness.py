@@ -94,10 +94,10 @@ _CANDIDATES = 240
 
 
 # =========================================================================== helpers
-def _figure(figsize: tuple[float, float]) -> Figure:
+def _figure(figsize: tuple[float, float], constrained: bool = True) -> Figure:
     from matplotlib.figure import Figure
 
-    return Figure(figsize=figsize, dpi=_DPI, layout="constrained")
+    return Figure(figsize=figsize, dpi=_DPI, layout="constrained" if constrained else None)
 
 
 def _save(fig: Figure, path: PathLike) -> Path:
@@ -584,8 +584,10 @@ def _eigen_panels(
     """One panel per column of ``values`` (T, d) over ``t``; log y where a column spans a
     decade or more (its scale is named on the panel)."""
     d = values.shape[1]
-    fig = _figure((8.0, 1.2 + 2.0 * d))
-    axes = fig.subplots(d, 1, sharex=True, squeeze=False)[:, 0]
+    fig = _figure((8.0, 1.2 + 2.0 * d), constrained=False)
+    axes = lay.stack_panels(
+        fig, d, top_in=0.45, gap_in=0.3, sharex=True, margins_in=(0.9, 0.2, 0.55)
+    )
     for i, ax in enumerate(axes):
         ax.plot(t, values[:, i], color=color, lw=1.8)
         ax.set_ylabel(ylabel(i))
