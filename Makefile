@@ -97,6 +97,12 @@ reproduce: | $(STAMP)
 	+@$(SERVE) $(MAKE) --no-print-directory reproduce-outputs
 reproduce-outputs: $(REPORT)
 
+# The short side stages (rollouts, metrics) wait, order-only, for the variable-stiffness
+# run, the middle of the longest chain (fit -> stiffness -> simulate -> compare ->
+# report): make -j2 otherwise starts them, when the model is written, ahead of that
+# chain's next stage (measured: 0.5 s at the stiffness and 0.6 s at the simulation).
+AFTER_CHAIN := | $(P)/run-variable.yaml
+
 SECTIONS := ingest preprocess fit rollout evaluate stiffness
 $(addprefix $(C)/params/,$(addsuffix .yaml,$(SECTIONS))) &: FORCE | $(STAMP)
 	@$(BIN)/python tools/stamp.py $(PC) $(C)/params
@@ -138,9 +144,11 @@ $(call artifact,$(C)/stiffness) $(call stiff_figs,$(C),stiffness,$(C_STIFF_FIGS)
 		$(C)/model.yaml $(C)/train.yaml
 	$(VIL) stiffness $(C)/model.yaml --demos $(C)/train.yaml -c $< -o $(C)/stiffness.yaml \
 		--plots $(C)/plots
-$(call artifact,$(C)/rollout) &: $(C)/params/rollout.yaml $(C)/model.yaml $(C)/train.yaml
+$(call artifact,$(C)/rollout) &: $(C)/params/rollout.yaml $(C)/model.yaml $(C)/train.yaml \
+		$(AFTER_CHAIN)
 	$(VIL) rollout $(C)/model.yaml --demos $(C)/train.yaml -c $< -o $(C)/rollout.yaml
-$(call artifact,$(C)/metrics) &: $(C)/params/evaluate.yaml $(C)/model.yaml $(C)/train.yaml
+$(call artifact,$(C)/metrics) &: $(C)/params/evaluate.yaml $(C)/model.yaml $(C)/train.yaml \
+		$(AFTER_CHAIN)
 	$(VIL) evaluate $(C)/model.yaml $(C)/train.yaml -c $< -o $(C)/metrics.yaml
 
 # -- Sec. 3.2, Fig. 3-5: point-to-point (3-D) and the robot
@@ -163,9 +171,11 @@ $(call artifact,$(P)/stiffness-normalised) \
 		$(P)/params/stiffness_normalised.yaml $(P)/model.yaml $(P)/train.yaml
 	$(VIL) stiffness $(P)/model.yaml --demos $(P)/train.yaml -c $< \
 		-o $(P)/stiffness-normalised.yaml --plots $(P)/plots --figures $(P_NORM_FIGS)
-$(call artifact,$(P)/rollout) &: $(P)/params/rollout.yaml $(P)/model.yaml $(P)/train.yaml
+$(call artifact,$(P)/rollout) &: $(P)/params/rollout.yaml $(P)/model.yaml $(P)/train.yaml \
+		$(AFTER_CHAIN)
 	$(VIL) rollout $(P)/model.yaml --demos $(P)/train.yaml -c $< -o $(P)/rollout.yaml
-$(call artifact,$(P)/metrics) &: $(P)/params/evaluate.yaml $(P)/model.yaml $(P)/train.yaml
+$(call artifact,$(P)/metrics) &: $(P)/params/evaluate.yaml $(P)/model.yaml $(P)/train.yaml \
+		$(AFTER_CHAIN)
 	$(VIL) evaluate $(P)/model.yaml $(P)/train.yaml -c $< -o $(P)/metrics.yaml
 # the run logs are stamped from a fixed start time, so the same run gives the same bytes
 START_TIME := 2014-11-12T09:00:00Z

@@ -47,19 +47,21 @@ _IGNORED = frozenset(
     {"MAKEFLAGS", "MFLAGS", "MAKELEVEL", "MAKEOVERRIDES", "MAKE_TERMOUT", "MAKE_TERMERR", "VIL"}
     | {"_", "SHLVL", "PWD", "OLDPWD"}
 )
-#: What the server imports, in steps, answering the requests that wait between two steps
-#: (the base first: every stage needs it; then in the order make's stages need them).
-PRELOAD: tuple[tuple[str, ...], ...] = (
-    ("numpy", "yaml", "vilcli.cli"),
-    ("vilcli.stages.ingest", "vilcli.data.mcap", "vilcli.stages.preprocess"),
-    ("scipy.spatial.transform", "vilcli.stages.rollout", "vilcli.stages.evaluate"),
-    ("vilcli.stages.fit", "vilcli.ds.fit", "scipy.optimize"),
-    ("matplotlib.figure", "matplotlib.backends.backend_agg", "matplotlib.patheffects"),
-    ("mpl_toolkits.mplot3d", "vilcli.plots.ds", "vilcli.plots.stiffness"),
-    ("vilcli.stages.stiffness", "vilcli.plots.sim", "vilcli.stages.compare"),
-    ("mujoco", "numba", "vilcli.stages.simulate"),
-    ("vilcli.stages.report",),
-)
+#: What the server imports, one module per step, answering the requests that wait between
+#: two steps (the base first: every stage needs it; then in the order make's stages need
+#: them). One module per step: a request waits at most one import (numba's, 0.4 s, is the
+#: longest); in steps of three, the stages early in ``make reproduce`` waited up to 0.8 s.
+PRELOAD: tuple[str, ...] = (
+    "numpy", "yaml", "vilcli.cli",
+    "vilcli.stages.ingest", "vilcli.data.mcap", "vilcli.stages.preprocess",
+    "scipy.spatial.transform", "vilcli.stages.rollout", "vilcli.stages.evaluate",
+    "vilcli.stages.fit", "vilcli.ds.fit", "scipy.optimize",
+    "matplotlib.figure", "matplotlib.backends.backend_agg", "matplotlib.patheffects",
+    "mpl_toolkits.mplot3d", "vilcli.plots.ds", "vilcli.plots.stiffness",
+    "vilcli.stages.stiffness", "vilcli.plots.sim", "vilcli.stages.compare",
+    "mujoco", "numba", "vilcli.stages.simulate",
+    "vilcli.stages.report",
+)  # fmt: skip
 _HEADER = struct.Struct("!I")
 
 
@@ -207,19 +209,18 @@ def _reap(patience: float) -> None:
             time.sleep(0.02)
 
 
-def _preload(names: tuple[str, ...]) -> None:
+def _preload(name: str) -> None:
     import importlib
 
-    for name in names:
-        try:
-            if name == "mujoco":  # as `vil simulate` imports it: without the GLFW binding
-                from vilcli.cli.simulate import _import_mujoco_headless
+    try:
+        if name == "mujoco":  # as `vil simulate` imports it: without the GLFW binding
+            from vilcli.cli.simulate import _import_mujoco_headless
 
-                _import_mujoco_headless()
-            else:
-                importlib.import_module(name)
-        except Exception:  # a child imports what the server could not, and reports it
-            pass
+            _import_mujoco_headless()
+        else:
+            importlib.import_module(name)
+    except Exception:  # a child imports what the server could not, and reports it
+        pass
 
 
 def _answer(conn: socket.socket, listener: socket.socket, env: dict[str, str]) -> None:
