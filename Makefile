@@ -97,11 +97,13 @@ reproduce: | $(STAMP)
 	+@$(SERVE) $(MAKE) --no-print-directory reproduce-outputs
 reproduce-outputs: $(REPORT)
 
-# The short side stages (rollouts, metrics) wait, order-only, for the variable-stiffness
-# run, the middle of the longest chain (fit -> stiffness -> simulate -> compare ->
-# report): make -j2 otherwise starts them, when the model is written, ahead of that
-# chain's next stage (measured: 0.5 s at the stiffness and 0.6 s at the simulation).
-AFTER_CHAIN := | $(P)/run-variable.yaml
+# An order-only hint for make -j2: the short stages beside the longest chain (fit ->
+# stiffness -> simulate -> compare -> report), the rollouts, the metrics and the
+# normalised stiffness, wait for the comparison of the runs. GNU make otherwise gives a
+# free slot to the stages that have waited longest for one, ahead of the chain's next
+# stage (measured: the comparison started 2.5-2.8 s late, behind five of them); after
+# it they take 1 s before the report.
+AFTER_CHAIN = | $(COMPARE_FIGS)
 
 SECTIONS := ingest preprocess fit rollout evaluate stiffness
 $(addprefix $(C)/params/,$(addsuffix .yaml,$(SECTIONS))) &: FORCE | $(STAMP)
@@ -162,13 +164,19 @@ $(call artifact,$(P)/model) $(P)/plots/model-field.png &: $(P)/params/fit.yaml $
 # One figure, one file: Fig. 1 is the constraints experiment's (the same eq. 10-11
 # parameters), Fig. 3d comes from the normalised stiffness, and the figures that do not
 # depend on the stiffness parameters (2a, 2b, 3c) are drawn once, by the robot's.
-$(call artifact,$(P)/stiffness) $(call stiff_figs,$(P),stiffness,$(P_STIFF_FIGS)) &: \
+# The robot's stiffness and its figures are two stages (the figures-only form of vil
+# stiffness: no -o): the simulation needs the artifact only, and the figures (3 of the
+# stage's 4 s) are then drawn beside it instead of before it.
+$(call artifact,$(P)/stiffness) &: $(P)/params/stiffness.yaml $(P)/model.yaml $(P)/train.yaml
+	$(VIL) stiffness $(P)/model.yaml --demos $(P)/train.yaml -c $< -o $(P)/stiffness.yaml
+$(call stiff_figs,$(P),stiffness,$(P_STIFF_FIGS)) &: \
 		$(P)/params/stiffness.yaml $(P)/model.yaml $(P)/train.yaml
-	$(VIL) stiffness $(P)/model.yaml --demos $(P)/train.yaml -c $< -o $(P)/stiffness.yaml \
-		--plots $(P)/plots --figures $(subst $(space),$(comma),$(P_STIFF_FIGS))
+	$(VIL) stiffness $(P)/model.yaml --demos $(P)/train.yaml -c $< --plots $(P)/plots \
+		--figures $(subst $(space),$(comma),$(P_STIFF_FIGS))
 $(call artifact,$(P)/stiffness-normalised) \
 		$(call stiff_figs,$(P),stiffness-normalised,$(P_NORM_FIGS)) &: \
-		$(P)/params/stiffness_normalised.yaml $(P)/model.yaml $(P)/train.yaml
+		$(P)/params/stiffness_normalised.yaml $(P)/model.yaml $(P)/train.yaml \
+		$(AFTER_CHAIN)
 	$(VIL) stiffness $(P)/model.yaml --demos $(P)/train.yaml -c $< \
 		-o $(P)/stiffness-normalised.yaml --plots $(P)/plots --figures $(P_NORM_FIGS)
 $(call artifact,$(P)/rollout) &: $(P)/params/rollout.yaml $(P)/model.yaml $(P)/train.yaml \

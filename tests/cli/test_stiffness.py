@@ -419,3 +419,35 @@ def test_bad_figure_selection_is_a_usage_error(
     assert r.code == 2
     assert error_line(r, "--figures") == message
     assert not out.exists()
+
+
+def test_without_output_only_the_figures_are_written(art: dict[str, Path], tmp_path: Path) -> None:
+    """The figures-only form (no -o) writes the same figures, byte for byte, as the run
+    that writes the artifact, named by --prefix (default: stiffness), and nothing else."""
+    with_art, alone = tmp_path / "with", tmp_path / "alone"
+    base = ("stiffness", art["model2"], "--demos", art["demos2"], "--grid", "20")
+    figs = ("--figures", "fig2c,fig3d")
+    ok(vil(*base, "-o", tmp_path / "n.yaml", "--plots", with_art, *figs))
+    ok(vil(*base, "--plots", alone, "--prefix", "n", *figs))
+    names = ["n-fig2c-stiffness.png", "n-fig3d-stiffness-eigenvalues.png"]
+    assert sorted(p.name for p in alone.iterdir()) == names
+    for name in names:
+        assert (alone / name).read_bytes() == (with_art / name).read_bytes()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["alone", "n.npz", "n.yaml", "with"]
+    ok(vil(*base, "--plots", tmp_path / "default", "--figures", "fig1"))
+    assert [p.name for p in (tmp_path / "default").iterdir()] == [
+        "stiffness-fig1-stiffness-curve.png"
+    ]
+
+
+def test_figures_only_usage_errors(art: dict[str, Path], tmp_path: Path) -> None:
+    """Neither -o nor --plots, or a --prefix that would leave the folder: exit 2, one line,
+    nothing written."""
+    base = ("stiffness", art["model2"], "--demos", art["demos2"])
+    r = vil(*base)
+    assert r.code == 2
+    assert error_line(r) == "give the output (-o) or a figures folder (--plots), or both"
+    r = vil(*base, "--plots", tmp_path / "plots", "--prefix", "../up")
+    assert r.code == 2
+    assert "../up" in error_line(r, "--prefix")
+    assert list(tmp_path.iterdir()) == []

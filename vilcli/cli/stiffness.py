@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from vilcli.cli._common import config_option, info, output_option, split_csv, stage_config, warn
+from vilcli.cli._common import config_option, info, split_csv, stage_config, warn
 
 ModelPathArg = Annotated[Path, typer.Argument(metavar="MODEL.yaml", help="A vil.model artifact.")]
 DemosPathOpt = Annotated[
@@ -19,7 +19,16 @@ DemosPathOpt = Annotated[
         show_default=False,
     ),
 ]
-OutputOpt = Annotated[Path, output_option("stiffness field (vil.stiffness)")]
+OutputOpt = Annotated[
+    Path | None,
+    typer.Option(
+        "--output",
+        "-o",
+        help="Output manifest (.yaml) of the stiffness field (vil.stiffness); the arrays go "
+        "to the same stem with .npz. Without it, only the --plots figures are written.",
+        show_default=False,
+    ),
+]
 ConfigOpt = Annotated[Path | None, config_option()]
 SMinOpt = Annotated[
     float | None,
@@ -127,6 +136,13 @@ PlotsOpt = Annotated[
         help="Folder for the paper's figures (Fig. 1, 2a-c, 3c-d) as PNG.", show_default=False
     ),
 ]
+PrefixOpt = Annotated[
+    str | None,
+    typer.Option(
+        help="File name prefix of the figures [default: the output's stem, else stiffness].",
+        show_default=False,
+    ),
+]
 FiguresOpt = Annotated[
     str | None,
     typer.Option(
@@ -140,7 +156,7 @@ FiguresOpt = Annotated[
 def stiffness_cmd(
     model_path: ModelPathArg,
     demos_path: DemosPathOpt,
-    output: OutputOpt,
+    output: OutputOpt = None,
     config: ConfigOpt = None,
     s_min: SMinOpt = None,
     s_max: SMaxOpt = None,
@@ -160,11 +176,15 @@ def stiffness_cmd(
     along: AlongOpt = None,
     plots: PlotsOpt = None,
     figures: FiguresOpt = None,
+    prefix: PrefixOpt = None,
 ) -> None:
     """Learn the variable stiffness K(x) and damping D(x) from the demonstrations' variability
     (or the time-indexed K(t), D(t) with --index time).
 
     Example: vil stiffness out/model.yaml --demos out/train.yaml -o out/stiffness.yaml
+
+    Figures only (nothing else written): vil stiffness out/model.yaml --demos
+    out/train.yaml --plots out/plots
     """
 
     from vilcli.impedance.learn import StiffnessConfig
@@ -190,12 +210,13 @@ def stiffness_cmd(
     }
     cfg, origins = stage_config(StiffnessConfig, config, "stiffness", values)
     with origins.blame():
-        done = run_stiffness(model_path, demos_path, output, cfg, plots, split_csv(figures))
+        done = run_stiffness(model_path, demos_path, output, cfg, plots, split_csv(figures), prefix)
     warn(done.warnings)
     r, p = done.result, done.result.params
     s_lo, s_hi = r.summary()["rollout_s_range"]
+    what = f"wrote {done.output}" if done.output else "learned the stiffness, wrote no artifact"
     info(
-        f"wrote {done.output} ({r.index}/{r.variability}): raw sigma range "
+        f"{what} ({r.index}/{r.variability}): raw sigma range "
         f"[{p.raw_lo:.4g}, {p.raw_hi:.4g}] {done.units}, "
         f"stiffness along the rollout {s_lo:.4g}..{s_hi:.4g} N/m, jumps "
         f"{r.jumps[0]:.3g} / {r.jumps[1]:.3g} N/m"
