@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from vilcli.errors import ConfigError
-from vilcli.plots.parallel import WORKERS_ENV, draw_all, figure_workers, start_in_child
+from vilcli.plots.parallel import WORKERS_ENV, draw_all, figure_workers
 from vilcli.plots.save import save_png
 
 pytestmark = pytest.mark.skipif(not hasattr(os, "fork"), reason="needs os.fork")
@@ -69,23 +69,3 @@ def test_the_number_of_workers(monkeypatch: pytest.MonkeyPatch) -> None:
     assert figure_workers(9) == 1
     monkeypatch.setenv(WORKERS_ENV, "many")
     assert figure_workers(9) == 1
-
-
-def test_start_in_child_returns_the_childs_result_and_raises_its_error(
-    monkeypatch: pytest.MonkeyPatch,
-) -> None:
-    """The work runs in another process (its pid), and an error it raises (a VilError, as
-    a renderer without OpenGL raises) comes back as itself, message and field kept."""
-    monkeypatch.delenv(WORKERS_ENV, raising=False)
-    result = start_in_child(os.getpid)
-    assert result() != os.getpid()
-
-    def fails() -> None:
-        raise ConfigError("no offscreen OpenGL here", field="video")
-
-    waiting = start_in_child(fails)
-    with pytest.raises(ConfigError, match="no offscreen OpenGL here") as info:
-        waiting()
-    assert info.value.field == "video"
-    monkeypatch.setenv(WORKERS_ENV, "1")  # in this process, when called
-    assert start_in_child(os.getpid)() == os.getpid()

@@ -47,7 +47,8 @@ def _figures(cmd: list[str]) -> list[Path]:
     stem = Path(_option(cmd, "-o") or "").stem
     if cmd[1] == "fit":
         return [folder / f"{stem}-field.png"]
-    if cmd[1] == "stiffness":
+    if cmd[1] == "stiffness":  # (without -o: figures only, named by --prefix)
+        stem = _option(cmd, "--prefix") or Path(_option(cmd, "-o") or "stiffness").stem
         picked = _option(cmd, "--figures")
         return [folder / n for n in figure_files(stem, picked.split(",") if picked else None)]
     if cmd[1] == "compare":
@@ -58,7 +59,9 @@ def _figures(cmd: list[str]) -> list[Path]:
 
 def test_every_figure_has_one_name_and_the_report_lists_them_all(tmp_path: Path) -> None:
     cmds = _commands(tmp_path)
-    assert sum(c[1] == "stiffness" for c in cmds) == 3  # the three stiffness stages
+    stiffness = [c for c in cmds if c[1] == "stiffness"]
+    # the three stiffness artifacts, and the robot's figures drawn as a stage of their own
+    assert sorted(_option(c, "-o") is None for c in stiffness) == [False, False, False, True]
     written = [f for c in cmds for f in _figures(c)]
     twice = [f for f, n in Counter(written).items() if n > 1]
     assert not twice, f"written by two stages: {twice}"

@@ -144,22 +144,3 @@ def draw_all(jobs: Sequence[Callable[[], Path]]) -> list[Path]:
     if failure is not None:
         raise failure
     return [results[i] for i in range(len(jobs))]
-
-
-def start_in_child(work: Callable[[], object]) -> Callable[[], object]:
-    """Start ``work`` in a forked child now; return the function that waits for it and
-    returns its result (or raises what it raised). Where ``os.fork`` does not exist, or
-    with ``VIL_FIGURE_WORKERS=1``, ``work`` runs when that function is called. For work
-    that must not share the caller's process (an OpenGL context), or that can overlap the
-    caller's own; the same restrictions as the figure workers (module docstring)."""
-    if not hasattr(os, "fork") or os.environ.get(WORKERS_ENV, "").strip() == "1":
-        return work
-    pid, rd = _fork(work)
-
-    def result() -> object:
-        got = _collect(pid, rd)
-        if isinstance(got, BaseException):
-            raise got
-        return got
-
-    return result

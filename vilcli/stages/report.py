@@ -5,13 +5,11 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, replace
-from functools import partial
 from pathlib import Path
 from typing import Any
 
 from vilcli.artifacts.store import output_transaction
 from vilcli.errors import ConfigError, OutputError
-from vilcli.plots.parallel import start_in_child
 from vilcli.report.claims import Claim
 from vilcli.report.page import (
     FigureEntry,
@@ -131,13 +129,11 @@ def run_report(
     render = render_run_still if still_renderer is None else still_renderer
     extra = beyond_figure_paths(output) if beyond is not None else ()
     with output_transaction([output, html, still, *extra]) as tx:
-        # the frame renders in a child while this process checks the claims
-        rendering = start_in_child(partial(render, point_to_point / "run-variable.yaml"))
         content = collect(constraints, point_to_point, output)
         if beyond is not None:
             content = _with_beyond(content, beyond, extra, tx)
         try:
-            png, caption = rendering()  # type: ignore[misc]
+            png, caption = render(point_to_point / "run-variable.yaml")
             rendered = True
         except ConfigError as exc:
             caption = f"No still frame of the arm: rendering is not available here ({exc})."
