@@ -6,7 +6,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -14,6 +14,7 @@ from vilcli.artifacts.demoset import read_demoset
 from vilcli.artifacts.model import read_model
 from vilcli.artifacts.stiffness import write_stiffness
 from vilcli.artifacts.store import (
+    Artifact,
     FigureStage,
     artifact_transaction,
     output_transaction,
@@ -29,6 +30,10 @@ from vilcli.impedance.learn import (
     compute_stiffness,
 )
 from vilcli.stages._rollouts import check_rollout, demo_starts
+
+if TYPE_CHECKING:
+    from vilcli.data.demoset import DemoSet
+    from vilcli.ds.model import DSModel
 
 
 @dataclass(frozen=True)
@@ -93,7 +98,7 @@ def run_stiffness(
 
 def _learn(
     model_path: Path, demos_path: Path, cfg: StiffnessConfig
-) -> tuple[Any, Any, Any, StiffnessResult | TimeStiffnessResult]:
+) -> tuple[DSModel, Artifact, DemoSet, StiffnessResult | TimeStiffnessResult]:
     """(model, its artifact, demos, the stiffness result), the rollout checked."""
     model, model_art = read_model(model_path)
     demos = read_demoset(demos_path)
@@ -108,8 +113,8 @@ def _learn(
 
 def _draw(
     stage: FigureStage | None,
-    model: Any,
-    demos: Any,
+    model: DSModel,
+    demos: DemoSet,
     result: StiffnessResult | TimeStiffnessResult,
     stem: str,
     figures: Sequence[str] | None,
