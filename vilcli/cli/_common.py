@@ -32,12 +32,14 @@ def config_option() -> Any:
     return typer.Option("--config", "-c", help=CONFIG_HELP, show_default=False)
 
 
-def output_option(what: str) -> Any:
-    """The required ``--output/-o NAME.yaml`` option of a command writing an artifact."""
+def output_option(what: str, note: str = "") -> Any:
+    """The ``--output/-o NAME.yaml`` option of a command writing an artifact (required
+    with ``Annotated[Path, ...]``; ``note``: a sentence added to its help)."""
+    help_text = f"Output manifest (.yaml) of the {what}; the arrays go to the same stem with .npz."
     return typer.Option(
         "--output",
         "-o",
-        help=f"Output manifest (.yaml) of the {what}; the arrays go to the same stem with .npz.",
+        help=f"{help_text} {note}" if note else help_text,
         show_default=False,
     )
 

@@ -7,7 +7,14 @@ from typing import Annotated
 
 import typer
 
-from vilcli.cli._common import config_option, info, split_csv, stage_config, warn
+from vilcli.cli._common import (
+    config_option,
+    info,
+    output_option,
+    split_csv,
+    stage_config,
+    warn,
+)
 
 ModelPathArg = Annotated[Path, typer.Argument(metavar="MODEL.yaml", help="A vil.model artifact.")]
 DemosPathOpt = Annotated[
@@ -21,12 +28,8 @@ DemosPathOpt = Annotated[
 ]
 OutputOpt = Annotated[
     Path | None,
-    typer.Option(
-        "--output",
-        "-o",
-        help="Output manifest (.yaml) of the stiffness field (vil.stiffness); the arrays go "
-        "to the same stem with .npz. Without it, only the --plots figures are written.",
-        show_default=False,
+    output_option(
+        "stiffness field (vil.stiffness)", "Without it, only the --plots figures are written."
     ),
 ]
 ConfigOpt = Annotated[Path | None, config_option()]

@@ -221,9 +221,10 @@ def streamlines(
         s = np.cumsum(step)
         i = min(int(np.searchsorted(s, 0.5 * s[-1])), len(seg) - 2)
         d = seg[i + 1] - seg[i]
-        if np.hypot(*d) > 0.0:
+        norm = float(np.hypot(*d))
+        if norm > 0.0:
             tails.append(seg[i] + 0.5 * d)
-            dirs.append(d / np.hypot(*d))
+            dirs.append(d / norm)
     if tails:
         head = (4.0 * arrowsize + linewidth) * ax.figure.dpi / 72.0  # [dots]
         at, uv = np.array(tails), np.array(dirs)
