@@ -5,7 +5,7 @@ the imports again.
     python -S -E tools/forkserver.py vil VIL ARGS...   # one ``vil ARGS`` through the server
 
 A fresh ``vil`` stage spends 0.45 s importing numpy, typer and vilcli before any work, and
-up to 3 s more on the libraries of its stage (scipy.optimize for a fit, matplotlib
+up to 3 s more on the libraries of its stage (scipy for the preprocessing, matplotlib
 for figures, numba and mujoco for a run): a third of the CPU time of ``make reproduce``,
 which runs 17 stages. ``run`` opens a Unix socket in a private temporary folder, forks the
 server and runs COMMAND with ``VIL_FORKSERVER`` naming the socket; when COMMAND ends the
@@ -55,7 +55,7 @@ PRELOAD: tuple[str, ...] = (
     "numpy", "yaml", "vilcli.cli",
     "vilcli.stages.ingest", "vilcli.data.mcap", "vilcli.stages.preprocess",
     "scipy.spatial.transform", "vilcli.stages.rollout", "vilcli.stages.evaluate",
-    "vilcli.stages.fit", "vilcli.ds.fit", "scipy.optimize",
+    "vilcli.stages.fit", "vilcli.ds.fit",
     "matplotlib.figure", "matplotlib.backends.backend_agg", "matplotlib.patheffects",
     "mpl_toolkits.mplot3d", "vilcli.plots.ds", "vilcli.plots.stiffness",
     "vilcli.stages.stiffness", "vilcli.plots.sim", "vilcli.stages.compare",

@@ -362,6 +362,24 @@ def test_importing_the_package_stays_light() -> None:
     subprocess.run([sys.executable, "-c", code], check=True)
 
 
+def test_a_seds_fit_runs_without_scipy() -> None:
+    """A SEDS fit needs numpy alone: importing scipy.optimize cost a fresh `vil fit` 0.75 s
+    (it was imported only to limit a BLAS the fit never calls)."""
+    code = (
+        "import sys, numpy as np; from vilcli.data.demoset import DemoSet; "
+        "from vilcli.ds.fit import fit, FitConfig; "
+        "t = np.linspace(0, 1, 40); x = np.stack([1 - t, (1 - t) ** 2], axis=1); "
+        "xd = np.gradient(x, t, axis=0); "
+        "d = DemoSet(t=t, x=x, xdot=xd, starts=np.array([0, 40]), units='m', frame='world', "
+        "names=('a',)); "
+        "r = fit(d, FitConfig(method='seds-mse', components=1)); assert r.converged; "
+        "r = fit(d, FitConfig(method='seds-likelihood', components=1)); assert r.converged; "
+        "bad = [m for m in sys.modules if m == 'scipy' or m.startswith('scipy.')]; "
+        "assert not bad, bad[:5]"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
 # --------------------------------------------------------------------------- Hessians
 def _fd_hessian(
     fun: Callable[[np.ndarray], tuple[float, np.ndarray]], theta: np.ndarray, h: float = 1e-6

@@ -218,6 +218,9 @@ def _lasa_one(
 def _lasa_task(
     task: tuple[str, str, str, int, dict[str, Any] | None],
 ) -> tuple[LasaRow, DSModel | None]:
+    from vilcli.fast.alloc import keep_freed_memory
+
+    keep_freed_memory()  # a spawned worker does not run the CLI's set-up
     return _lasa_one(*task)
 
 

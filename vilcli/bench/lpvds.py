@@ -212,6 +212,9 @@ def _failed_row(shape: str, method: str, seed: int, error: str) -> Row:
 
 
 def _task(args: tuple[str, str, int]) -> tuple[Row, Any]:
+    from vilcli.fast.alloc import keep_freed_memory
+
+    keep_freed_memory()  # a spawned worker does not run the CLI's set-up
     return run_one(*args)
 
 

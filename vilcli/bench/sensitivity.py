@@ -438,6 +438,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--child", default=None, help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     if args.child:
+        from vilcli.fast.alloc import keep_freed_memory
+
+        keep_freed_memory()  # as in the CLI: the child times its fits
         _sensitivity_child(Path(args.child), args.shapes, args.methods)
         return 0
     bench_sensitivity(

@@ -417,13 +417,13 @@ def fit(demos: DemoSet, config: FitConfig | None = None) -> FitResult:
         SolverError: the optimisation failed outright or produced a non-finite or unstable
             model.
     """
-    import scipy.optimize  # noqa: F401 - load scipy's BLAS before limiting its threads
-
     from vilcli.ds._blas import single_threaded_blas
 
     cfg = config or FitConfig()
     if cfg.method == "lpvds":
         return fit_lpvds_demos(demos, cfg)
+    # SEDS uses numpy's BLAS alone (no scipy: importing scipy.optimize cost a fresh
+    # `vil fit` 0.75 s), and that one is limited below.
     with single_threaded_blas():
         try:
             return _fit(demos, cfg)

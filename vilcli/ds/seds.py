@@ -401,14 +401,29 @@ class TrainingData:
         return np.ascontiguousarray(self.v.T)
 
     @cached_property
+    def xt(self) -> np.ndarray:
+        """(d, M) contiguous positions."""
+        return np.ascontiguousarray(self.x.T)
+
+    @cached_property
     def phi_x(self) -> np.ndarray:
         """(M, F) quadratic features of the positions."""
         return quadratic_features(self.x)
 
     @cached_property
+    def phi_xt(self) -> np.ndarray:
+        """(F, M) contiguous transpose of :attr:`phi_x`."""
+        return np.ascontiguousarray(self.phi_x.T)
+
+    @cached_property
     def phi_joint(self) -> np.ndarray:
         """(M, F) quadratic features of [x; xdot]."""
         return quadratic_features(np.hstack([self.x, self.v]))
+
+    @cached_property
+    def phi_joint_t(self) -> np.ndarray:
+        """(F, M) contiguous transpose of :attr:`phi_joint`."""
+        return np.ascontiguousarray(self.phi_joint.T)
 
 
 def _quad_form(p: np.ndarray, mu: np.ndarray) -> np.ndarray:
@@ -527,10 +542,10 @@ def likelihood_objective(
     ``dJ/dq_ki = -gamma_ki / M`` and ``dJ/dc_k = sum_i dJ/dq_ki phi(z_i)``.
     """
     dec = decode(theta, layout)
-    q = (data.phi_joint @ joint_coefficients(dec)).T  # (K, M)
-    gamma, lse = softmax_cols(q)
+    phi_t = data.phi_joint_t  # (F, M)
+    gamma, lse = softmax_cols(joint_coefficients(dec).T @ phi_t)  # (K, M)
     value = -float(np.mean(lse))
-    g_c = (gamma @ data.phi_joint).T * (-1.0 / data.n)
+    g_c = (phi_t @ gamma.T) * (-1.0 / data.n)
     return value, likelihood_chain(dec, g_c)
 
 
@@ -549,26 +564,30 @@ def mse_terms(
 ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The ``seds-mse`` value and its natural-coordinate gradients.
 
+    Works on (rows, M) arrays (one sample per column), so every product runs along the
+    long, contiguous sample axis.
+
     Returns:
-        (J, dJ/dc^x (F_x, K), dJ/dA (K, d, d), h (K, M) responsibilities, f (M, d) field).
+        (J, dJ/dc^x (F_x, K), dJ/dA (K, d, d), h (K, M) responsibilities,
+        f (d, M) field, one sample per column).
     """
     m, d, k = data.n, dec.mu.shape[1], dec.mu.shape[0]
-    x = data.x
-    q = (data.phi_x @ position_coefficients(dec)).T  # (K, M)
-    h, _ = softmax_cols(q)
-    # f_i = sum_k h_ki A_k x_i = sum_{a,b} (h^T A_ab)_i x_ib: one (M, K) @ (K, d d) product
-    ha = (h.T @ dec.a.reshape(k, d * d)).reshape(m, d, d)
-    f = np.einsum("mab,mb->ma", ha, x)
-    err = f - data.v
-    value = float(np.einsum("ma,ma->", err, err) / m)
-    g = (2.0 / m) * err  # (M, d)
+    xt = data.xt  # (d, M)
+    a_flat = dec.a.reshape(k, d * d)
+    h, _ = softmax_cols(position_coefficients(dec).T @ data.phi_xt)  # (K, M)
+    # f_i = sum_k h_ki A_k x_i = sum_{a,b} (A_ab^T h)_i x_ib
+    ha = (a_flat.T @ h).reshape(d, d, m)
+    f = np.einsum("abm,bm->am", ha, xt)
+    err = f - data.vt
+    value = float(np.einsum("am,am->", err, err) / m)
+    g = (2.0 / m) * err  # (d, M)
     # g_i^T y_ki = sum_ab g_ia A_kab x_ib
-    gx = (g[:, :, None] * x[:, None, :]).reshape(m, d * d)  # (M, d d)
-    gy = (gx @ dec.a.reshape(k, d * d).T).T  # (K, M)
-    gf = np.einsum("ma,ma->m", g, f)
+    gx = (g[:, None, :] * xt[None, :, :]).reshape(d * d, m)  # (d d, M)
+    gy = a_flat @ gx  # (K, M)
+    gf = np.einsum("am,am->m", g, f)
     rho = h * (gy - gf[None, :])  # (K, M) = dJ/dq
-    g_cx = (rho @ data.phi_x).T
-    g_a = (h @ gx).reshape(k, d, d)
+    g_cx = data.phi_xt @ rho.T  # (F_x, K)
+    g_a = (h @ gx.T).reshape(k, d, d)
     return value, g_cx, g_a, h, f
 
 

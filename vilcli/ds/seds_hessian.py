@@ -39,6 +39,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import replace
+from functools import cache
 
 import numpy as np
 
@@ -62,9 +63,10 @@ NaturalMap = Callable[[_Decoded], np.ndarray]  # dec -> (K, N) natural coordinat
 ChainMap = Callable[[_Decoded, np.ndarray], np.ndarray]  # (dec, dF/deta (K, N)) -> grad
 
 
+@cache
 def local_index(layout: Layout) -> np.ndarray:
     """(K, n_loc) flat theta indices of each component's own coordinates (all blocks but the
-    logits), in block order mu | L | B | S | [C]."""
+    logits), in block order mu | L | B | S | [C] (cached per layout: read-only)."""
     k = layout.k
     sizes = layout.sizes
     offsets = np.concatenate([[0], np.cumsum(sizes)])
@@ -73,7 +75,9 @@ def local_index(layout: Layout) -> np.ndarray:
         per = sizes[b] // k
         base = offsets[b] + per * np.arange(k)[:, None] + np.arange(per)[None, :]
         cols.append(base)
-    return np.hstack(cols).astype(np.int64)
+    out = np.hstack(cols).astype(np.int64)
+    out.flags.writeable = False
+    return out
 
 
 def _to_local(theta: np.ndarray, layout: Layout) -> np.ndarray:
@@ -173,19 +177,25 @@ def _lik_chain(dec: _Decoded, g: np.ndarray) -> np.ndarray:
 
 
 def likelihood_natural_hessian(
-    c: np.ndarray, phi: np.ndarray
+    c: np.ndarray, phi_t: np.ndarray
 ) -> tuple[float, np.ndarray, np.ndarray]:
     """Value, gradient (K, F) and Hessian (K F, K F) of ``-(1/M) sum_i lse_k(phi_i . c_k)``
-    in the coefficients c (F, K); phi (M, F) the features."""
-    m, f = phi.shape
+    in the coefficients c (F, K); phi_t (F, M) the features, one sample per column.
+
+    Every product runs over the long sample axis of contiguous (rows, M) arrays: one
+    ``U U^T`` with ``U[(k, f), i] = gamma_ik phi_if`` and one ``U Phi^T`` for the diagonal
+    blocks.
+    """
+    f, m = phi_t.shape
     k = c.shape[1]
-    gamma, lse = softmax_cols((phi @ c).T)  # (K, M)
-    grad = -(gamma @ phi) / m  # (K, F)
-    u = (gamma.T[:, :, None] * phi[:, None, :]).reshape(m, k * f)
-    hess = (u.T @ u) / m
-    for j in range(k):
-        blk = slice(j * f, (j + 1) * f)
-        hess[blk, blk] -= (phi.T * gamma[j]) @ phi / m
+    gamma, lse = softmax_cols(c.T @ phi_t)  # (K, M)
+    grad = -(gamma @ phi_t.T) / m  # (K, F)
+    u = (gamma[:, None, :] * phi_t[None, :, :]).reshape(k * f, m)
+    hess = u @ u.T
+    diag = (u @ phi_t.T).reshape(k, f, f)
+    idx = np.arange(k)
+    hess.reshape(k, f, k, f)[idx, :, idx, :] -= diag
+    hess /= m
     return -float(np.mean(lse)), grad, 0.5 * (hess + hess.T)
 
 
@@ -193,7 +203,7 @@ def likelihood_hessian(theta: np.ndarray, layout: Layout, data: TrainingData) ->
     """(n, n) Hessian of :func:`vilcli.ds.seds.likelihood_objective` at theta."""
     dec = decode(theta, layout)
     c = joint_coefficients(dec)
-    _, g_eta, h_eta = likelihood_natural_hessian(c, data.phi_joint)
+    _, g_eta, h_eta = likelihood_natural_hessian(c, data.phi_joint_t)
     t_mat, h1 = chain_terms(theta, layout, _lik_natural, _lik_chain, g_eta, c.shape[0] - 1)
     hess = t_mat.T @ h_eta @ t_mat + h1
     return 0.5 * (hess + hess.T)
@@ -215,52 +225,52 @@ def _mse_chain_of(n_fx: int) -> ChainMap:
 
 def mse_natural_hessian(dec: _Decoded, data: TrainingData) -> tuple[float, np.ndarray, np.ndarray]:
     """Value, gradient (K, N) and Hessian (K N, K N) of the mean squared velocity error in the
-    natural coordinates ``[c^x_k (F_x), vec A_k (d^2, row-major)]`` (module docstring)."""
-    value, g_cx, g_a, h, f = mse_terms(dec, data)
-    x, v, phi = data.x, data.v, data.phi_x
-    m, d = x.shape
+    natural coordinates ``[c^x_k (F_x), vec A_k (d^2, row-major)]`` (module docstring).
+
+    Two products over the samples, both on contiguous (rows, M) arrays: the Gauss-Newton
+    part ``R R^T`` of the Jacobian ``R[(k, eta), (a, i)] = d f_ia / d eta_k``, and the
+    residual part from ``[Q; Z] [P; Phi]^T`` (the names of the module docstring).
+    """
+    value, g_cx, g_a, h, ft = mse_terms(dec, data)  # ft: the field (d, M)
+    xt, phi = data.xt, data.phi_xt  # (d, M), (F_x, M)
+    d, m = xt.shape
     k = h.shape[0]
-    fx = phi.shape[1]
+    fx = phi.shape[0]
     dd = d * d
-    grad = np.hstack([g_cx.T, g_a.reshape(k, dd)])
-    ht = h.T  # (M, K)
-    y = np.matmul(x[None, :, :], np.swapaxes(dec.a, 1, 2))  # (K, M, d): y_ik = A_k x_i
-    dy = y - f[None, :, :]
-    r = f - v
-    # Gauss-Newton: with X[i, (k, b)] = h_ik x_ib and W_a[i, (k, f)] = h_ik dy_ika phi_if,
-    # (A_k[a, b], A_l[a', b']) = delta_aa' (X^T X)[(k, b), (l, b')], (A_k[a, b], c_l) =
-    # (X^T W_a)[(k, b), l], (c_k, c_l) = sum_a (W_a^T W_a)[k, l]
-    xm = (ht[:, :, None] * x[:, None, :]).reshape(m, k * d)
-    xtx = (xm.T @ xm).reshape(k, d, k, d)
-    h_aa = np.zeros((k, d, d, k, d, d))
-    for a in range(d):
-        h_aa[:, a, :, :, a, :] = xtx
-    h_cc = np.zeros((k * fx, k * fx))
-    h_ac = np.zeros((k, d, d, k * fx))
-    for a in range(d):
-        wa = ((ht * dy[:, :, a].T)[:, :, None] * phi[:, None, :]).reshape(m, k * fx)
-        h_cc += wa.T @ wa
-        h_ac[:, a, :, :] = (xm.T @ wa).reshape(k, d, k * fx)
-    # residual curvature, e_ik = r_i . (y_ik - f_i)
-    e = np.einsum("ma,kma->km", r, dy)  # (K, M)
-    pm = (ht[:, :, None] * phi[:, None, :]).reshape(m, k * fx)
-    qm = ((h * e).T[:, :, None] * phi[:, None, :]).reshape(m, k * fx)
-    h_cc -= pm.T @ qm + qm.T @ pm
-    rx = (r[:, :, None] * x[:, None, :]).reshape(m, dd)
-    z = ht[:, :, None] * rx[:, None, :]  # (M, K, d d)
-    h_ac = h_ac.reshape(k * dd, k * fx) - z.reshape(m, k * dd).T @ pm
-    for j in range(k):
-        blk = slice(j * fx, (j + 1) * fx)
-        h_cc[blk, blk] += phi.T @ (phi * (h[j] * e[j])[:, None])
-        h_ac[j * dd : (j + 1) * dd, blk] += z[:, j, :].T @ phi
     nn = fx + dd
-    hess = np.zeros((k, nn, k, nn))
-    hess[:, :fx, :, :fx] = h_cc.reshape(k, fx, k, fx)
-    hess[:, fx:, :, fx:] = h_aa.reshape(k, dd, k, dd)
-    ac = h_ac.reshape(k, dd, k, fx)
-    hess[:, fx:, :, :fx] = ac
-    hess[:, :fx, :, fx:] = np.transpose(ac, (2, 3, 0, 1))
-    hess = hess.reshape(k * nn, k * nn) * (2.0 / m)
+    grad = np.hstack([g_cx.T, g_a.reshape(k, dd)])
+    dy = (dec.a.reshape(k * d, d) @ xt).reshape(k, d, m) - ft[None]  # y_ik - f_i, (K, d, M)
+    r = ft - data.vt  # (d, M)
+    # Gauss-Newton: df_ia/dc_k = h_ik dy_ika phi_i, df_ia/dA_k[a', b] = delta_aa' h_ik x_ib
+    jac = np.zeros((k, nn, d, m))
+    jac[:, :fx] = (h[:, None, :] * dy)[:, None, :, :] * phi[None, :, None, :]
+    hx = h[:, None, :] * xt[None]  # (K, d, M)
+    for a in range(d):
+        jac[:, fx + a * d : fx + (a + 1) * d, a, :] = hx
+    jac2 = jac.reshape(k * nn, d * m)
+    hess = jac2 @ jac2.T
+    # residual curvature, e_ik = r_i . (y_ik - f_i): (c_k, c_l) = delta_kl (Q Phi^T)_k
+    # - (Q P^T + P Q^T), (A_k, c_l) = delta_kl (Z Phi^T)_k - (Z P^T)
+    e = np.einsum("kam,am->km", dy, r)
+    left = np.empty((k * nn, m))
+    right = np.empty((k * fx + fx, m))
+    left[: k * fx] = ((h * e)[:, None, :] * phi[None]).reshape(k * fx, m)  # Q
+    left[k * fx :] = (h[:, None, :] * (r[:, None, :] * xt[None]).reshape(dd, m)[None]).reshape(
+        k * dd, m
+    )  # Z
+    right[: k * fx] = (h[:, None, :] * phi[None]).reshape(k * fx, m)  # P
+    right[k * fx :] = phi
+    prod = left @ right.T  # (K F_x + K d^2, K F_x + F_x)
+    idx = np.arange(k)
+    h4 = hess.reshape(k, nn, k, nn)
+    qp = prod[: k * fx, : k * fx]
+    h4[:, :fx, :, :fx] -= (qp + qp.T).reshape(k, fx, k, fx)
+    h4[idx, :fx, idx, :fx] += prod[: k * fx, k * fx :].reshape(k, fx, fx)
+    ac = -prod[k * fx :, : k * fx].reshape(k, dd, k, fx)
+    ac[idx, :, idx, :] += prod[k * fx :, k * fx :].reshape(k, dd, fx)
+    h4[:, fx:, :, :fx] += ac
+    h4[:, :fx, :, fx:] += np.transpose(ac, (2, 3, 0, 1))
+    hess *= 2.0 / m
     return value, grad, 0.5 * (hess + hess.T)
 
 
@@ -291,7 +301,7 @@ def composite_hessian(
     dec = decode(theta, layout)
     _, g_m, h_m = mse_natural_hessian(dec, data)
     c = joint_coefficients(dec)
-    _, g_l, h_l = likelihood_natural_hessian(c, data.phi_joint)
+    _, g_l, h_l = likelihood_natural_hessian(c, data.phi_joint_t)
     k, d = dec.mu.shape
     nm, nl = g_m.shape[1], g_l.shape[1]
     fx = nm - d * d
