@@ -51,8 +51,9 @@ from vilcli.ds.seds_hessian import _from_local, local_index, perturbed_copies
 
 @dataclass(frozen=True, eq=False)
 class _Residuals:
-    """Residuals of every sample under every component (K, M, d): ``e = x - mu``,
-    ``r = xdot - A x``, ``pe = P_x e``, ``pr = P_c r``; log-densities q (K, M)."""
+    """Residuals of every sample under every component, one sample per column (K, d, M):
+    ``e = x - mu``, ``r = xdot - A x``, ``pe = P_x e``, ``pr = P_c r``; log-densities q
+    (K, M)."""
 
     e: np.ndarray
     r: np.ndarray
@@ -64,13 +65,13 @@ class _Residuals:
 def residuals(dec: _Decoded, data: TrainingData) -> _Residuals:
     """The residuals and log-densities of the data under decoded parameters (with C)."""
     assert dec.prec_c is not None and dec.logdet_c is not None
-    x, v = data.x, data.v
-    d = x.shape[1]
-    e = x[None, :, :] - dec.mu[:, None, :]
-    r = v[None, :, :] - np.matmul(x[None, :, :], np.swapaxes(dec.a, 1, 2))
-    pe = np.matmul(e, dec.prec_x)  # P symmetric: rows e_i^T P
-    pr = np.matmul(r, dec.prec_c)
-    quad = np.einsum("kma,kma->km", e, pe) + np.einsum("kma,kma->km", r, pr)
+    xt = data.xt  # (d, M)
+    d = xt.shape[0]
+    e = xt[None, :, :] - dec.mu[:, :, None]
+    r = data.vt[None, :, :] - np.matmul(dec.a, xt)
+    pe = np.matmul(dec.prec_x, e)
+    pr = np.matmul(dec.prec_c, r)
+    quad = np.einsum("kam,kam->km", e, pe) + np.einsum("kam,kam->km", r, pr)
     const = _log_priors(dec.priors) - 0.5 * (dec.logdet_x + dec.logdet_c + 2 * d * LOG_2PI)
     return _Residuals(e, r, pe, pr, const[:, None] - 0.5 * quad)
 
@@ -97,8 +98,8 @@ def _own_grads(
 
 
 def _wsum(w: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """(K, d, d) ``sum_i w_ki u_ki v_ki^T`` for weights w (K, M) and u, v (K or 1, M, d)."""
-    return np.matmul(np.swapaxes(u * w[:, :, None], 1, 2), v)
+    """(K, d, d) ``sum_i w_ki u_ki v_ki^T`` for weights w (K, M) and u, v (K or 1, d, M)."""
+    return np.matmul(u * w[:, None, :], np.swapaxes(v, 1, 2))
 
 
 def likelihood_objective_residual(
@@ -116,9 +117,9 @@ def likelihood_objective_residual(
     own = _own_grads(
         dec,
         s0,
-        np.einsum("km,kma->ka", w, res.pe),
+        np.einsum("km,kam->ka", w, res.pe),
         _wsum(w, res.pe, res.pe),
-        _wsum(w, res.pr, data.x[None]),
+        _wsum(w, res.pr, data.xt[None]),
         _wsum(w, res.pr, res.pr),
     )
     return -float(np.mean(lse)), np.concatenate([g_w, _from_local_blocks(own, layout)])
@@ -130,8 +131,9 @@ def _from_local_blocks(own: np.ndarray, layout: Layout) -> np.ndarray:
 
 
 def _outer_tri(u: np.ndarray, w: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
-    """Entries (rows, cols) of the outer products ``u w^T`` of (..., d) arrays: (..., t)."""
-    return u[..., rows] * w[..., cols]
+    """Entries (rows, cols) of the per-sample outer products ``u w^T`` of (K, d, M) arrays:
+    (K, t, M)."""
+    return u[:, rows, :] * w[:, cols, :]
 
 
 def _factor_rows(
@@ -144,30 +146,34 @@ def _factor_rows(
 ) -> np.ndarray:
     """Per-sample ``(p p^T - P) F`` at the lower-triangular entries, log-diagonal scaled:
     the gradient of q w.r.t. the entries of a factor F (``Sigma = F F^T + eps I``) for
-    ``p = P e`` (K, M, d)."""
-    out = _outer_tri(p, np.matmul(p, fac), rows, cols) - np.matmul(prec, fac)[:, None, rows, cols]
-    out[:, :, diag] = out[:, :, diag] * fac[:, None, rows[diag], cols[diag]]
+    ``p = P e`` (K, d, M); (K, t, M)."""
+    pf = np.matmul(np.swapaxes(fac, 1, 2), p)  # F^T p_i: (K, d, M)
+    out = _outer_tri(p, pf, rows, cols) - np.matmul(prec, fac)[:, rows, cols, None]
+    out[:, diag, :] *= fac[:, rows[diag], cols[diag], None]
     return out
 
 
-def sample_gradients(dec: _Decoded, res: _Residuals, x: np.ndarray) -> np.ndarray:
-    """(K, M, n_loc) gradients of q_ki w.r.t. component k's own coordinates.
+def sample_gradients(dec: _Decoded, res: _Residuals, xt: np.ndarray) -> np.ndarray:
+    """(K, n_loc, M) gradients of q_ki w.r.t. component k's own coordinates, for positions
+    xt (d, M).
 
     ``dq/dmu = P_x e``, ``dq/dL = (P_x e e^T P_x - P_x) L``, ``dq/dA = P_c r x^T`` (chained to
     B and S as :func:`vilcli.ds.seds._a_grads`), ``dq/dC = (P_c r r^T P_c - P_c) C``; every
     outer product formed at the entries needed only.
     """
     assert dec.c is not None and dec.prec_c is not None
-    rows, cols, diag = _tri_index(x.shape[1])
-    srows, scols = _strict_index(x.shape[1])
+    d = xt.shape[0]
+    rows, cols, diag = _tri_index(d)
+    srows, scols = _strict_index(d)
     g_l = _factor_rows(res.pe, dec.lx, dec.prec_x, rows, cols, diag)
     g_c = _factor_rows(res.pr, dec.c, dec.prec_c, rows, cols, diag)
     # -(G + G^T) B with G = pr x^T: -(pr (x^T B) + x (pr^T B))
-    xb = np.matmul(x[None, :, :], dec.b)
-    prb = np.matmul(res.pr, dec.b)
-    g_b = -(_outer_tri(res.pr, xb, rows, cols) + _outer_tri(x[None], prb, rows, cols))
-    g_s = res.pr[..., srows] * x[None, :, scols] - res.pr[..., scols] * x[None, :, srows]
-    return np.concatenate([res.pe, g_l, g_b, g_s, g_c], axis=2)
+    bt = np.swapaxes(dec.b, 1, 2)
+    xb = np.matmul(bt, xt)  # B^T x_i: (K, d, M)
+    prb = np.matmul(bt, res.pr)
+    g_b = -(_outer_tri(res.pr, xb, rows, cols) + _outer_tri(xt[None], prb, rows, cols))
+    g_s = res.pr[:, srows, :] * xt[None, scols, :] - res.pr[:, scols, :] * xt[None, srows, :]
+    return np.concatenate([res.pe, g_l, g_b, g_s, g_c], axis=1)
 
 
 @dataclass(frozen=True, eq=False)
@@ -193,13 +199,14 @@ class _Moments:
         )
 
 
-def _moments(res: _Residuals, gamma: np.ndarray, x: np.ndarray) -> _Moments:
+def _moments(res: _Residuals, gamma: np.ndarray, xt: np.ndarray) -> _Moments:
+    x1 = xt[None]  # (1, d, M)
     return _Moments(
         s0=gamma.sum(axis=1),
-        se=np.einsum("km,kma->ka", gamma, res.e),
+        se=np.einsum("km,kam->ka", gamma, res.e),
         see=_wsum(gamma, res.e, res.e),
-        sxx=_wsum(gamma, np.broadcast_to(x, res.e.shape), x[None]),
-        srx=_wsum(gamma, res.r, x[None]),
+        sxx=_wsum(gamma, x1, x1),
+        srx=_wsum(gamma, res.r, x1),
         srr=_wsum(gamma, res.r, res.r),
     )
 
@@ -260,22 +267,22 @@ def likelihood_hessian_residual(
     gamma, _ = softmax_cols(res.q)
     m, k, n = data.n, layout.k, layout.size
     pri = dec.priors
-    grads = sample_gradients(dec, res, data.x)  # (K, M, n_loc)
+    grads = sample_gradients(dec, res, data.xt)  # (K, n_loc, M)
     idx = local_index(layout)
-    weighted = gamma[:, :, None] * grads
-    amat = np.zeros((m, n))
-    amat[:, :k] = gamma.T - pri[None, :]
+    weighted = gamma[:, None, :] * grads
+    amat = np.empty((n, m))  # a_i as columns
+    amat[:k] = gamma - pri[:, None]
     for c in range(k):
-        amat[:, idx[c]] = weighted[c]
-    hess = amat.T @ amat
+        amat[idx[c]] = weighted[c]
+    hess = amat @ amat.T
     tot = gamma.sum(axis=1)
     hess[:k, :k] -= np.diag(tot) - np.outer(tot, pri) - np.outer(pri, tot) + m * np.outer(pri, pri)
     hess[:k, :k] += m * (np.diag(pri) - np.outer(pri, pri))
-    own = _own_hessians(theta, layout, dec, _moments(res, gamma, data.x))
-    summed = weighted.sum(axis=1)  # (K, n_loc)
+    own = _own_hessians(theta, layout, dec, _moments(res, gamma, data.xt))
+    summed = weighted.sum(axis=2)  # (K, n_loc)
     for c in range(k):
         blk = np.ix_(idx[c], idx[c])
-        hess[blk] -= weighted[c].T @ grads[c] + own[c]
+        hess[blk] -= weighted[c] @ grads[c].T + own[c]
         coef = -pri.copy()
         coef[c] += 1.0
         cross = np.outer(coef, summed[c])
