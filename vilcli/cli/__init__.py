@@ -117,9 +117,10 @@ def _show_warning(
 def _run(argv: list[str]) -> int:
     import warnings
 
-    from vilcli.fast.alloc import keep_freed_memory
+    if argv and not {"-h", "--help"} & set(argv):  # help needs no numpy (nor ctypes, 6 ms)
+        from vilcli.fast.alloc import keep_freed_memory
 
-    keep_freed_memory()
+        keep_freed_memory()
 
     with warnings.catch_warnings():
         warnings.showwarning = _show_warning
