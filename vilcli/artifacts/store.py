@@ -67,13 +67,14 @@ from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cache
 from pathlib import Path
-from typing import IO, Any
-
-import numpy as np
+from typing import IO, TYPE_CHECKING, Any
 
 from vilcli import __version__
 from vilcli.artifacts.schemacheck import Checker, Unsupported
 from vilcli.errors import InputError, OutputError, SchemaError, WriteError
+
+if TYPE_CHECKING:  # numpy is imported where arrays are read or written: the YAML side
+    import numpy as np  # (tools/stamp.py, a pipeline's sections) runs without it
 
 #: The layout version of each artifact kind this vilcli writes (and the newest it reads).
 #: Version 2 added ``files`` and ``manifest_sha256``.
@@ -321,6 +322,8 @@ def npz_bytes(arrays: Mapping[str, np.ndarray], *, compress: bool = True) -> byt
     ``compress``: deflate the members (default); False stores them as they are (for large
     payloads of floats, where deflate costs much time for little size, e.g. a run's).
     """
+    import numpy as np
+
     method = zipfile.ZIP_DEFLATED if compress else zipfile.ZIP_STORED
     buf = io.BytesIO()
     with zipfile.ZipFile(buf, "w", compression=method) as zf:
@@ -361,6 +364,8 @@ def _npz_headers(
             f"{_size_text(max_bytes)} limit",
             path,
         )
+    import numpy as np
+
     out: dict[str, tuple[zipfile.ZipInfo, ArrayHeader]] = {}
     for info in infos:
         if not info.filename.endswith(".npy") or "/" in info.filename:
@@ -408,6 +413,8 @@ def load_npz(
     Raises:
         SchemaError: naming ``path``.
     """
+    import numpy as np
+
     p = Path(path)
     label = label or p.name
     try:
@@ -559,21 +566,35 @@ def parse_yaml(text: str, *, max_nodes: int = YAML_MAX_NODES, allow_aliases: boo
         loader.dispose()
 
 
+def _from_numpy(value: Any) -> Any:
+    """A numpy array as a (nested) list, a numpy scalar as bool, int or float; else value."""
+    numpy = sys.modules.get("numpy")  # not imported: there are no numpy values to convert
+    if numpy is None:
+        return value
+    if isinstance(value, numpy.ndarray):
+        return value.tolist()
+    if isinstance(value, numpy.bool_):
+        return bool(value)
+    if isinstance(value, numpy.integer):
+        return int(value)
+    if isinstance(value, numpy.floating):
+        return float(value)
+    return value
+
+
 def to_plain(value: Any) -> Any:
     """Convert numpy scalars/arrays, tuples and Paths to plain YAML-safe Python values."""
     if isinstance(value, Mapping):
         return {str(k): to_plain(v) for k, v in value.items()}
     if isinstance(value, list | tuple):
         return [to_plain(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return to_plain(value.tolist())
-    if isinstance(value, np.bool_ | bool):
-        return bool(value)
-    if isinstance(value, np.integer):
-        return int(value)
-    if isinstance(value, np.floating | float):
-        f = float(value)
-        return f if np.isfinite(f) else str(f)
+    value = _from_numpy(value)
+    if isinstance(value, list):
+        return [to_plain(v) for v in value]
+    if isinstance(value, bool):
+        return value
+    if isinstance(value, float):
+        return value if math.isfinite(value) else str(value)
     if isinstance(value, os.PathLike):
         return Path(value).as_posix()
     return value
