@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -30,10 +31,14 @@ def test_sections_written_once_and_numpy_never_imported(tmp_path: Path) -> None:
     assert names == sorted(f"{n}.yaml" for n in (*stages, "stiffness_normalised"))
     fit = (out / "fit.yaml").read_text()
     assert "schema: vil.pipeline" in fit and "seds-likelihood" in fit
-    stamps = {p.name: p.stat().st_mtime_ns for p in out.iterdir()}
+    for p in out.iterdir():  # an old time: a rewrite shows even on coarse file systems
+        os.utime(p, ns=(1_000_000_000_000_000_000, 1_000_000_000_000_000_000))
+    (out / "fit.yaml").write_text("schema: vil.pipeline\nversion: 1\nfit: {}\n")  # stale
     again = _stamp(str(ROOT / "pipelines" / "paper-point-to-point.yaml"), str(out))
     assert again.returncode == 0, again.stderr
-    assert {p.name: p.stat().st_mtime_ns for p in out.iterdir()} == stamps  # unchanged
+    assert (out / "fit.yaml").read_text() == fit  # the stale section was rewritten
+    kept = {p.name for p in out.iterdir() if p.stat().st_mtime_ns == 1_000_000_000_000_000_000}
+    assert kept == set(names) - {"fit.yaml"}  # the unchanged ones were not
 
 
 def test_a_bad_pipeline_is_one_line_and_exit_1(tmp_path: Path) -> None:

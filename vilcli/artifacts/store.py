@@ -567,18 +567,18 @@ def parse_yaml(text: str, *, max_nodes: int = YAML_MAX_NODES, allow_aliases: boo
 
 
 def _from_numpy(value: Any) -> Any:
-    """A numpy array as a (nested) list, a numpy scalar as bool, int or float; else value."""
+    """A numpy array as a (nested) list, a numpy scalar as the Python value it holds (bool,
+    int, float, str, ...); any other value as it is (the same object)."""
     numpy = sys.modules.get("numpy")  # not imported: there are no numpy values to convert
     if numpy is None:
         return value
     if isinstance(value, numpy.ndarray):
         return value.tolist()
-    if isinstance(value, numpy.bool_):
-        return bool(value)
-    if isinstance(value, numpy.integer):
-        return int(value)
     if isinstance(value, numpy.floating):
-        return float(value)
+        return float(value)  # (item() would keep a longdouble)
+    if isinstance(value, numpy.generic):
+        item = value.item()
+        return value if isinstance(item, numpy.generic) else item  # (clongdouble stays)
     return value
 
 
@@ -588,13 +588,16 @@ def to_plain(value: Any) -> Any:
         return {str(k): to_plain(v) for k, v in value.items()}
     if isinstance(value, list | tuple):
         return [to_plain(v) for v in value]
-    value = _from_numpy(value)
-    if isinstance(value, list):
-        return [to_plain(v) for v in value]
+    plain = _from_numpy(value)
+    if plain is not value:  # its lists, tuples, dicts (structured or object arrays) too
+        return to_plain(plain)
     if isinstance(value, bool):
-        return value
+        return bool(value)
     if isinstance(value, float):
-        return value if math.isfinite(value) else str(value)
+        f = float(value)  # (a subclass of float: a plain one)
+        return f if math.isfinite(f) else str(f)
+    if isinstance(value, str):
+        return str(value)
     if isinstance(value, os.PathLike):
         return Path(value).as_posix()
     return value

@@ -117,7 +117,7 @@ def _show_warning(
 def _run(argv: list[str]) -> int:
     import warnings
 
-    if argv and not {"-h", "--help"} & set(argv):  # help needs no numpy (nor ctypes, 6 ms)
+    if argv and not {"-h", "--help"} & set(argv):  # `vil` and `--help`: no ctypes (6 ms)
         from vilcli.fast.alloc import keep_freed_memory
 
         keep_freed_memory()

@@ -412,8 +412,8 @@ class TrainingData:
 
     @cached_property
     def phi_xt(self) -> np.ndarray:
-        """(F, M) contiguous transpose of :attr:`phi_x`."""
-        return np.ascontiguousarray(self.phi_x.T)
+        """(F, M) :attr:`phi_x`, one sample per column (contiguous)."""
+        return np.ascontiguousarray(quadratic_features(self.x).T)
 
     @cached_property
     def phi_joint(self) -> np.ndarray:
@@ -422,8 +422,8 @@ class TrainingData:
 
     @cached_property
     def phi_joint_t(self) -> np.ndarray:
-        """(F, M) contiguous transpose of :attr:`phi_joint`."""
-        return np.ascontiguousarray(self.phi_joint.T)
+        """(F, M) :attr:`phi_joint`, one sample per column (contiguous)."""
+        return np.ascontiguousarray(quadratic_features(np.hstack([self.x, self.v])).T)
 
 
 def _quad_form(p: np.ndarray, mu: np.ndarray) -> np.ndarray:

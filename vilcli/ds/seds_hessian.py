@@ -39,7 +39,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import replace
-from functools import cache
+from functools import lru_cache
 
 import numpy as np
 
@@ -63,11 +63,15 @@ NaturalMap = Callable[[_Decoded], np.ndarray]  # dec -> (K, N) natural coordinat
 ChainMap = Callable[[_Decoded, np.ndarray], np.ndarray]  # (dec, dF/deta (K, N)) -> grad
 
 
-@cache
 def local_index(layout: Layout) -> np.ndarray:
     """(K, n_loc) flat theta indices of each component's own coordinates (all blocks but the
-    logits), in block order mu | L | B | S | [C] (cached per layout: read-only)."""
-    k = layout.k
+    logits), in block order mu | L | B | S | [C] (cached per (K, d, C): read-only)."""
+    return _local_index(layout.k, layout.d, layout.with_c)
+
+
+@lru_cache(maxsize=64)
+def _local_index(k: int, d: int, with_c: bool) -> np.ndarray:
+    layout = Layout(k, d, 0.0, 0.0, with_c)
     sizes = layout.sizes
     offsets = np.concatenate([[0], np.cumsum(sizes)])
     cols = []
@@ -227,9 +231,13 @@ def mse_natural_hessian(dec: _Decoded, data: TrainingData) -> tuple[float, np.nd
     """Value, gradient (K, N) and Hessian (K N, K N) of the mean squared velocity error in the
     natural coordinates ``[c^x_k (F_x), vec A_k (d^2, row-major)]`` (module docstring).
 
-    Two products over the samples, both on contiguous (rows, M) arrays: the Gauss-Newton
-    part ``R R^T`` of the Jacobian ``R[(k, eta), (a, i)] = d f_ia / d eta_k``, and the
-    residual part from ``[Q; Z] [P; Phi]^T`` (the names of the module docstring).
+    Every product runs over the samples on contiguous (rows, M) arrays, with
+    ``X[(k, b), i] = h_ik x_ib``, ``W_a[(k, f), i] = h_ik dy_ika phi_if`` (``dy_ik = y_ik - f_i``),
+    ``P[(k, f), i] = h_ik phi_if``, ``Q[(k, f), i] = h_ik e_ik phi_if`` and
+    ``Z[(k, a b), i] = h_ik r_ia x_ib``. Gauss-Newton: ``(c, c) = sum_a W_a W_a^T``,
+    ``(A_k[a, .], A_l[a', .]) = delta_aa' X X^T``, ``(A[a, .], c) = X W_a^T``; residual part:
+    ``(c_k, c_l) = delta_kl (Q Phi^T)_k - (Q P^T + P Q^T)``, ``(A_k, c_l) = delta_kl (Z Phi^T)_k
+    - Z P^T``.
     """
     value, g_cx, g_a, h, ft = mse_terms(dec, data)  # ft: the field (d, M)
     xt, phi = data.xt, data.phi_xt  # (d, M), (F_x, M)
@@ -237,22 +245,19 @@ def mse_natural_hessian(dec: _Decoded, data: TrainingData) -> tuple[float, np.nd
     k = h.shape[0]
     fx = phi.shape[0]
     dd = d * d
-    nn = fx + dd
     grad = np.hstack([g_cx.T, g_a.reshape(k, dd)])
-    dy = (dec.a.reshape(k * d, d) @ xt).reshape(k, d, m) - ft[None]  # y_ik - f_i, (K, d, M)
+    dy = (dec.a.reshape(k * d, d) @ xt).reshape(k, d, m) - ft[None]  # (K, d, M)
     r = ft - data.vt  # (d, M)
-    # Gauss-Newton: df_ia/dc_k = h_ik dy_ika phi_i, df_ia/dA_k[a', b] = delta_aa' h_ik x_ib
-    jac = np.zeros((k, nn, d, m))
-    jac[:, :fx] = (h[:, None, :] * dy)[:, None, :, :] * phi[None, :, None, :]
-    hx = h[:, None, :] * xt[None]  # (K, d, M)
+    hd = h[:, None, :] * dy  # (K, d, M)
+    w = (hd[:, None, :, :] * phi[None, :, None, :]).reshape(k * fx, d * m)  # [W_1 | ... | W_d]
+    xm = (h[:, None, :] * xt[None]).reshape(k * d, m)  # X
+    h_cc = w @ w.T
+    xx = (xm @ xm.T).reshape(k, d, k, d)
+    h_ac = np.empty((k, d, d, k * fx))  # (A_k[a, b], c)
     for a in range(d):
-        jac[:, fx + a * d : fx + (a + 1) * d, a, :] = hx
-    jac2 = jac.reshape(k * nn, d * m)
-    hess = jac2 @ jac2.T
-    # residual curvature, e_ik = r_i . (y_ik - f_i): (c_k, c_l) = delta_kl (Q Phi^T)_k
-    # - (Q P^T + P Q^T), (A_k, c_l) = delta_kl (Z Phi^T)_k - (Z P^T)
+        h_ac[:, a] = (xm @ w[:, a * m : (a + 1) * m].T).reshape(k, d, k * fx)
     e = np.einsum("kam,am->km", dy, r)
-    left = np.empty((k * nn, m))
+    left = np.empty((k * fx + k * dd, m))
     right = np.empty((k * fx + fx, m))
     left[: k * fx] = ((h * e)[:, None, :] * phi[None]).reshape(k * fx, m)  # Q
     left[k * fx :] = (h[:, None, :] * (r[:, None, :] * xt[None]).reshape(dd, m)[None]).reshape(
@@ -262,15 +267,20 @@ def mse_natural_hessian(dec: _Decoded, data: TrainingData) -> tuple[float, np.nd
     right[k * fx :] = phi
     prod = left @ right.T  # (K F_x + K d^2, K F_x + F_x)
     idx = np.arange(k)
-    h4 = hess.reshape(k, nn, k, nn)
     qp = prod[: k * fx, : k * fx]
-    h4[:, :fx, :, :fx] -= (qp + qp.T).reshape(k, fx, k, fx)
-    h4[idx, :fx, idx, :fx] += prod[: k * fx, k * fx :].reshape(k, fx, fx)
-    ac = -prod[k * fx :, : k * fx].reshape(k, dd, k, fx)
+    h_cc -= qp + qp.T
+    h_cc.reshape(k, fx, k, fx)[idx, :, idx, :] += prod[: k * fx, k * fx :].reshape(k, fx, fx)
+    ac = h_ac.reshape(k, dd, k, fx) - prod[k * fx :, : k * fx].reshape(k, dd, k, fx)
     ac[idx, :, idx, :] += prod[k * fx :, k * fx :].reshape(k, dd, fx)
-    h4[:, fx:, :, :fx] += ac
-    h4[:, :fx, :, fx:] += np.transpose(ac, (2, 3, 0, 1))
-    hess *= 2.0 / m
+    nn = fx + dd
+    hess = np.zeros((k, nn, k, nn))
+    hess[:, :fx, :, :fx] = h_cc.reshape(k, fx, k, fx)
+    h_aa = hess[:, fx:, :, fx:].reshape(k, d, d, k, d, d)  # a view
+    for a in range(d):
+        h_aa[:, a, :, :, a, :] = xx
+    hess[:, fx:, :, :fx] = ac
+    hess[:, :fx, :, fx:] = np.transpose(ac, (2, 3, 0, 1))
+    hess = hess.reshape(k * nn, k * nn) * (2.0 / m)
     return value, grad, 0.5 * (hess + hess.T)
 
 
