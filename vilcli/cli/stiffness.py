@@ -7,14 +7,7 @@ from typing import Annotated
 
 import typer
 
-from vilcli.cli._common import (
-    config_option,
-    info,
-    output_option,
-    split_csv,
-    stage_config,
-    warn,
-)
+from vilcli.cli._common import config_option, info, output_option, split_csv, stage_config, warn
 
 ModelPathArg = Annotated[Path, typer.Argument(metavar="MODEL.yaml", help="A vil.model artifact.")]
 DemosPathOpt = Annotated[

@@ -406,23 +406,13 @@ class TrainingData:
         return np.ascontiguousarray(self.x.T)
 
     @cached_property
-    def phi_x(self) -> np.ndarray:
-        """(M, F) quadratic features of the positions."""
-        return quadratic_features(self.x)
-
-    @cached_property
     def phi_xt(self) -> np.ndarray:
-        """(F, M) :attr:`phi_x`, one sample per column (contiguous)."""
+        """(F, M) quadratic features of the positions, one sample per column (contiguous)."""
         return np.ascontiguousarray(quadratic_features(self.x).T)
 
     @cached_property
-    def phi_joint(self) -> np.ndarray:
-        """(M, F) quadratic features of [x; xdot]."""
-        return quadratic_features(np.hstack([self.x, self.v]))
-
-    @cached_property
     def phi_joint_t(self) -> np.ndarray:
-        """(F, M) :attr:`phi_joint`, one sample per column (contiguous)."""
+        """(F, M) quadratic features of [x; xdot], one sample per column (contiguous)."""
         return np.ascontiguousarray(quadratic_features(np.hstack([self.x, self.v])).T)
 
 

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import ctypes
 import sys
+from functools import cache
 
 #: glibc's ``mallopt`` parameter numbers (malloc.h).
 _M_TRIM_THRESHOLD = -1
@@ -34,21 +35,15 @@ MMAP_THRESHOLD = 8 * 1024 * 1024
 #: Free memory at the top of the heap kept for reuse before it is returned to the kernel.
 TRIM_THRESHOLD = 128 * 1024 * 1024
 
-_done: list[bool] = []
 
-
+@cache
 def keep_freed_memory() -> bool:
-    """Set glibc's mmap and trim thresholds for this process (idempotent).
+    """Set glibc's mmap and trim thresholds for this process (once; later calls return the
+    first answer).
 
     Returns:
         Whether both settings took effect (``False`` off Linux/glibc).
     """
-    if not _done:
-        _done.append(_set_thresholds())
-    return _done[0]
-
-
-def _set_thresholds() -> bool:
     if not sys.platform.startswith("linux"):
         return False
     try:
