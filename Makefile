@@ -132,6 +132,7 @@ space := $(subst ,, )
 artifact = $(1).yaml $(1).npz
 stiff_figs = $(foreach k,$(3),$(1)/plots/$(2)-$(FIG_$(k)).png)
 COMPARE_FIGS := $(foreach f,error impulse stiffness path3d,$(P)/plots/compare-$(f).png)
+STILL := $(P)/plots/run-variable-still.png
 
 # -- Sec. 3.1, Fig. 2: task constraints (2-D)
 $(call artifact,$(C)/demos) &: $(C)/params/ingest.yaml $(wildcard examples/constraints-2d/*.csv) \
@@ -198,6 +199,11 @@ $(call artifact,$(P)/run-constant) $(P)/run-constant.mcap &: $(SCEN)/paper-const
 $(COMPARE_FIGS) &: $(P)/run-constant.yaml $(P)/run-variable.yaml $(P)/train.yaml
 	$(VIL) compare $(P)/run-constant.yaml $(P)/run-variable.yaml --demos $(P)/train.yaml \
 		--plots $(P)/plots
+# The report's picture of the arm, a stage of its own (about 1 s of offscreen rendering)
+# so that it is drawn beside the comparison instead of after everything else; where no
+# offscreen OpenGL exists it is a placeholder PNG that says so, as the report's own is.
+$(STILL): $(P)/run-variable.yaml
+	$(VIL) still $< -o $@ --placeholder-ok
 
 # In the order make starts them when a job slot is free: the longest chain first (the
 # robot's: stiffness -> simulate -> compare), the short side stages last.
@@ -206,7 +212,7 @@ C_ALL := $(foreach a,demos train model stiffness rollout metrics,$(call artifact
 P_ALL := $(foreach a,demos train model stiffness run-variable run-constant, \
 		$(call artifact,$(P)/$(a))) \
 	$(P)/run-variable.mcap $(P)/run-constant.mcap $(P)/plots/model-field.png \
-	$(call stiff_figs,$(P),stiffness,$(P_STIFF_FIGS)) $(COMPARE_FIGS) \
+	$(call stiff_figs,$(P),stiffness,$(P_STIFF_FIGS)) $(COMPARE_FIGS) $(STILL) \
 	$(foreach a,stiffness-normalised rollout metrics,$(call artifact,$(P)/$(a))) \
 	$(call stiff_figs,$(P),stiffness-normalised,$(P_NORM_FIGS))
 
@@ -268,7 +274,7 @@ beyond: | $(STAMP)
 
 # the report, its HTML page and the still frame of the arm, written together
 $(REPORT) &: $(P_ALL) $(C_ALL) $(if $(BEYOND),$(B_ALL))
-	$(VIL) report --constraints $(C) --point-to-point $(P) \
+	$(VIL) report --constraints $(C) --point-to-point $(P) --still $(STILL) \
 		$(if $(wildcard $(B)/delay.yaml),--beyond $(B)) -o out/REPORT.md
 
 # The paper's variable-stiffness run as an MP4 (H.264, 1280x720 at 30 fps; a few minutes:

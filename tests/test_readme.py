@@ -36,6 +36,7 @@ def test_readme_has_an_example_per_subcommand() -> None:
         "stiffness",
         "simulate",
         "compare",
+        "still",
         "report",
     }
     assert wanted <= used, f"README lacks examples of {sorted(wanted - used)}"
@@ -72,6 +73,7 @@ def test_readme_commands_run(tmp_path: Path) -> None:
         "run-variable.yaml",
         "run-variable.mcap",
         "compare-error.png",
+        "arm.png",
     ):
         assert name in produced or (tmp_path / "out/readme/plots" / name).exists(), name
 

@@ -25,6 +25,7 @@ from vilcli.cli import (
     rollout,
     simulate,
     stiffness,
+    still,
     sweep,
 )
 
@@ -78,6 +79,7 @@ def _register() -> None:
         evaluate,
         stiffness,
         simulate,
+        still,
         compare,
         report,
         export,

@@ -23,6 +23,15 @@ BeyondOpt = Annotated[
         show_default=False,
     ),
 ]
+StillOpt = Annotated[
+    Path | None,
+    typer.Option(
+        "--still",
+        help="Use this still frame (a PNG of vil still of point-to-point/run-variable.yaml) "
+        "instead of rendering one; it is copied to NAME-arm.png.",
+        show_default=False,
+    ),
+]
 OutputOpt = Annotated[
     Path,
     typer.Option(
@@ -39,6 +48,7 @@ def report_cmd(
     point_to_point: PointToPointOpt = Path("out/point-to-point"),
     output: OutputOpt = Path("out/REPORT.md"),
     beyond: BeyondOpt = None,
+    still: StillOpt = None,
 ) -> None:
     """Write the reproduction report (Markdown, HTML, a still frame of the arm) from the
     experiments' artifacts.
@@ -49,7 +59,7 @@ def report_cmd(
 
     from vilcli.stages.report import run_report
 
-    done = run_report(constraints, point_to_point, output, beyond=beyond)
+    done = run_report(constraints, point_to_point, output, beyond=beyond, still_file=still)
     for c in (*done.claims, *done.beyond_claims):
         info(f"  [{'ok' if c.holds else 'NO'}] {c.experiment}: {c.claim}: {c.measured}")
     n_ok = sum(c.holds for c in done.claims)

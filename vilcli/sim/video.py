@@ -72,11 +72,15 @@ class VideoStyle:
     alpha: float = 0.4
 
 
+class NoOffscreenGL(ConfigError):
+    """No offscreen OpenGL context can be made here (no EGL, OSMesa or display)."""
+
+
 def offscreen_context(width: int, height: int) -> tuple[Any, str]:
     """Create and make current an offscreen OpenGL context; returns (context, backend name).
 
     Raises:
-        ConfigError: no backend works here (the message lists what each one said).
+        NoOffscreenGL: no backend works here (the message lists what each one said).
     """
     wanted = os.environ.get("MUJOCO_GL", "").strip().lower()
     order = [b for b in (wanted, "egl", "osmesa") if b in ("egl", "osmesa", "glfw")]
@@ -89,7 +93,7 @@ def offscreen_context(width: int, height: int) -> tuple[Any, str]:
             return ctx, name
         except Exception as exc:  # each backend fails in its own way
             errors.append(f"{name}: {type(exc).__name__}: {exc}".splitlines()[0])
-    raise ConfigError(
+    raise NoOffscreenGL(
         "no offscreen OpenGL context could be created (" + "; ".join(errors) + "); "
         "install Mesa's EGL or OSMesa, or set MUJOCO_GL before starting Python"
     )
