@@ -5,9 +5,9 @@ the imports again.
     python -S -E tools/forkserver.py vil VIL ARGS...   # one ``vil ARGS`` through the server
 
 A fresh ``vil`` stage spends 0.45 s importing numpy, typer and vilcli before any work, and
-up to 3 s more on the libraries of its stage (scipy for the preprocessing, matplotlib
-for figures, numba and mujoco for a run): a third of the CPU time of ``make reproduce``,
-which runs 17 stages. ``run`` opens a Unix socket in a private temporary folder, forks the
+up to 2 s more on the libraries of its stage (matplotlib for figures, numba and
+mujoco for a run): a third of the CPU time of ``make reproduce``,
+which runs 18 stages. ``run`` opens a Unix socket in a private temporary folder, forks the
 server and runs COMMAND with ``VIL_FORKSERVER`` naming the socket; when COMMAND ends the
 server is stopped and the folder removed. The server imports those libraries once, in
 steps, answering requests between the steps; for each request it forks a child that takes
@@ -37,6 +37,7 @@ import signal
 import socket
 import struct
 import sys
+import time
 from typing import NoReturn, cast
 
 #: Environment variable: the server's socket (set by ``run`` for COMMAND).
@@ -51,17 +52,25 @@ _IGNORED = frozenset(
 #: two steps (the base first: every stage needs it; then in the order make's stages need
 #: them). One module per step: a request waits at most one import (numba's, 0.4 s, is the
 #: longest); in steps of three, the stages early in ``make reproduce`` waited up to 0.8 s.
+#: matplotlib.figure is three steps (matplotlib, its backend base, the axes and figure:
+#: 0.2-0.3 s each); as one (0.5-0.8 s) the fits' requests waited for it.
 PRELOAD: tuple[str, ...] = (
     "numpy", "yaml", "vilcli.cli",
     "vilcli.stages.ingest", "vilcli.data.mcap", "vilcli.stages.preprocess",
-    "scipy.spatial.transform", "vilcli.stages.rollout", "vilcli.stages.evaluate",
-    "vilcli.stages.fit", "vilcli.ds.fit",
-    "matplotlib.figure", "matplotlib.backends.backend_agg", "matplotlib.patheffects",
+    "vilcli.stages.rollout", "vilcli.stages.evaluate", "vilcli.stages.fit", "vilcli.ds.fit",
+    "matplotlib", "matplotlib.backend_bases", "matplotlib.figure",
+    "matplotlib.backends.backend_agg", "matplotlib.patheffects",
     "mpl_toolkits.mplot3d", "vilcli.plots.ds", "vilcli.plots.stiffness",
     "vilcli.stages.stiffness", "vilcli.plots.sim", "vilcli.stages.compare",
-    "mujoco", "numba", "vilcli.stages.simulate",
-    "vilcli.stages.report",
 )  # fmt: skip
+#: What the server imports after PRELOAD, for the simulation and the report only: numba's
+#: 0.4-0.6 s step made the point-to-point fit wait for it. These steps start once the
+#: server has forked LATE_AFTER children (make reproduce's ingests, preprocessing and fits),
+#: or when it has had no child and no request for IDLE_S (a make that starts later in the
+#: chain, e.g. at the simulation, gets them at once).
+LATE: tuple[str, ...] = ("mujoco", "numba", "vilcli.stages.simulate", "vilcli.stages.report")
+LATE_AFTER = 6
+IDLE_S = 0.15
 _HEADER = struct.Struct("!I")
 
 
@@ -175,16 +184,21 @@ def _serve_forever(listener: socket.socket, env: dict[str, str], parent: int) ->
         signal.signal(signal.SIGINT, signal.SIG_IGN)  # the children and `run` get it
         os.environ.clear()
         os.environ.update(env)
-        steps = list(PRELOAD)
+        steps, late = list(PRELOAD), list(LATE)
+        forked, idle_since = 0, time.monotonic()
         while os.getppid() == parent:
             if steps:
                 _preload(steps.pop(0))
-            timeout = 0.0 if steps else 0.5
+            elif late and (forked >= LATE_AFTER or time.monotonic() - idle_since >= IDLE_S):
+                _preload(late.pop(0))
+            timeout = 0.0 if steps else 0.05 if late else 0.5
+            busy = False
             while select.select([listener], [], [], timeout)[0]:
                 conn, _ = listener.accept()
-                _answer(conn, listener, env)
-                timeout = 0.0
-            _reap(0.0)
+                forked += _answer(conn, listener, env)
+                busy, timeout = True, 0.0
+            if _reap(0.0) or busy:
+                idle_since = time.monotonic()
     except _Stop:
         pass
     except BaseException:
@@ -193,19 +207,18 @@ def _serve_forever(listener: socket.socket, env: dict[str, str], parent: int) ->
     os._exit(code)
 
 
-def _reap(patience: float) -> None:
-    """Reap the children that ended; wait up to ``patience`` seconds for the others."""
-    import time
-
+def _reap(patience: float) -> bool:
+    """Reap the children that ended; wait up to ``patience`` seconds for the others.
+    True if some are still running."""
     deadline = time.monotonic() + patience
     while True:
         try:
             pid, _status = os.waitpid(-1, os.WNOHANG)
         except ChildProcessError:
-            return
+            return False
         if pid == 0:
             if time.monotonic() >= deadline:
-                return
+                return True
             time.sleep(0.02)
 
 
@@ -223,26 +236,28 @@ def _preload(name: str) -> None:
         pass
 
 
-def _answer(conn: socket.socket, listener: socket.socket, env: dict[str, str]) -> None:
-    """Read one request; refuse it (``R``) or fork the child that runs it (``P``)."""
+def _answer(conn: socket.socket, listener: socket.socket, env: dict[str, str]) -> int:
+    """Read one request; refuse it (``R``) or fork the child that runs it (``P``). Returns
+    the number of children forked (0 or 1)."""
     fds: list[int] = []
     try:
         head, fds, _flags, _addr = socket.recv_fds(conn, _HEADER.size, 3)
         if len(head) != _HEADER.size or len(fds) != 3:
-            return
+            return 0
         request = json.loads(_read_exactly(conn, _HEADER.unpack(head)[0]))
         argv = [str(a) for a in request["argv"]]
         theirs = {str(k): str(v) for k, v in request["env"].items()}
         if not _same_environment(theirs, env):
             conn.sendall(b"R")
-            return
+            return 0
         sys.stdout.flush()
         sys.stderr.flush()
         if os.fork() == 0:
             listener.close()
             _child(conn, fds, argv, str(request["cwd"]), theirs)
+        return 1
     except Exception:  # a bad request: the client, seeing no answer, runs a fresh process
-        pass
+        return 0
     finally:
         for fd in fds:
             os.close(fd)

@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 
 from vilcli.artifacts.demoset import read_demoset, write_demoset
 from vilcli.data.demoset import DemoSet
-from vilcli.data.preprocess import PreprocessConfig, preprocess
+from vilcli.data.preprocess import PreprocessConfig, preprocess, slerp
 from vilcli.errors import ConfigError, InputError
 
 
@@ -95,6 +95,42 @@ def test_resample_to_dt() -> None:
     out = preprocess(_one(t, t), PreprocessConfig(dt=0.01)).demos
     assert out.n_samples == 101
     np.testing.assert_allclose(np.diff(out.t), 0.01, atol=1e-12)
+
+
+@pytest.mark.parametrize("kind", ["random", "smooth", "nearly-constant"])
+def test_slerp_matches_scipy_signs_included(kind: str) -> None:
+    """Our numpy slerp against scipy.spatial.transform.Slerp: the same quaternions (not only
+    the same rotations) within rounding, with sign flips and unnormalised input, at the
+    samples' own times (the end of the interval before each) and between them."""
+    from scipy.spatial.transform import Rotation, Slerp
+
+    rng = np.random.default_rng(7)
+    for _ in range(40):
+        m = int(rng.integers(2, 25))
+        t = np.cumsum(rng.uniform(0.01, 1.0, m))
+        if kind == "random":
+            q = rng.normal(size=(m, 4))
+        else:
+            scale = 0.05 if kind == "smooth" else 1e-10
+            rv = np.cumsum(rng.normal(scale=scale, size=(m, 3)), axis=0)
+            q = Rotation.from_rotvec(rv).as_quat() * rng.choice([-1.0, 1.0], size=(m, 1))
+            q *= rng.uniform(0.5, 2.0, size=(m, 1))
+        t_new = np.concatenate([np.linspace(t[0], t[-1], 61), t])
+        want = Slerp(t, Rotation.from_quat(q))(t_new).as_quat()
+        np.testing.assert_allclose(slerp(t, q, t_new), want, rtol=0, atol=4e-15)
+
+
+def test_resample_interpolates_orientation_on_the_shortest_arc() -> None:
+    t = np.array([0.0, 1.0])
+    half = np.sqrt(0.5)
+    q = np.array([[0.0, 0.0, 0.0, 1.0], [0.0, 0.0, -half, -half]])  # 90 deg about z, as -q
+    out = preprocess(
+        DemoSet.from_demos([t], [np.zeros((2, 3))], quats=[q]), PreprocessConfig(samples=3)
+    ).demos
+    mid = out.quat[1]
+    np.testing.assert_allclose(np.abs(mid), [0, 0, np.sin(np.pi / 8), np.cos(np.pi / 8)],
+                               atol=1e-15)  # fmt: skip
+    assert mid[2] * mid[3] > 0  # +45 deg about z, not the long way round
 
 
 def test_smoothing_reduces_noise() -> None:

@@ -181,12 +181,44 @@ def _resample(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     t_new = np.linspace(t[0], t[-1], n)
     x_new = np.column_stack([np.interp(t_new, t, x[:, j]) for j in range(x.shape[1])])
-    q_new = None
-    if q is not None:
-        from scipy.spatial.transform import Rotation, Slerp
-
-        q_new = Slerp(t, Rotation.from_quat(q))(t_new).as_quat()
+    q_new = None if q is None else slerp(t, q, t_new)
     return t_new, x_new, q_new
+
+
+def _qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton products a b of quaternions x y z w, (n, 4) each."""
+    av, aw, bv, bw = a[:, :3], a[:, 3:], b[:, :3], b[:, 3:]
+    return np.hstack(
+        [aw * bv + bw * av + np.cross(av, bv), aw * bw - np.sum(av * bv, axis=1, keepdims=True)]
+    )
+
+
+def slerp(t: np.ndarray, q: np.ndarray, t_new: np.ndarray) -> np.ndarray:
+    """Spherical linear interpolation of orientations, (n, 4) quaternions x y z w.
+
+    Between samples i and i + 1 the orientation turns at a constant rate about the fixed
+    axis of the shortest rotation from q_i to q_{i+1}: ``q_i exp(u log(conj(q_i) q_{i+1}))``,
+    u the fraction of the interval; a time equal to a sample's (but the first) is the end of
+    the interval before it. The same rotations as ``scipy.spatial.transform.Slerp`` (and the
+    same signs; within rounding), without importing scipy.spatial (0.3-0.7 s).
+
+    Args:
+        t: (m,) increasing sample times [s], m >= 2.
+        q: (m, 4) quaternions x y z w at those times (normalised here).
+        t_new: (n,) times within [t[0], t[-1]] [s].
+    """
+    qn = q / np.linalg.norm(q, axis=1, keepdims=True)
+    i = np.clip(np.searchsorted(t, t_new) - 1, 0, len(t) - 2)
+    u = ((t_new - t[i]) / (t[i + 1] - t[i]))[:, None]
+    conj = qn[i] * np.array([-1.0, -1.0, -1.0, 1.0])
+    rel = _qmul(conj, qn[i + 1])
+    rel *= np.where(rel[:, 3:] < 0.0, -1.0, 1.0)  # the shorter way round
+    vnorm = np.linalg.norm(rel[:, :3], axis=1, keepdims=True)
+    half = np.arctan2(vnorm, rel[:, 3:])  # half the angle of the relative rotation
+    tiny = vnorm < 1e-12
+    scale = np.where(tiny, u, np.sin(u * half) / np.where(tiny, 1.0, vnorm))
+    step = np.hstack([rel[:, :3] * scale, np.cos(u * half)])
+    return _qmul(qn[i], step)
 
 
 def smoothed_speed(t: np.ndarray, x: np.ndarray, window: float) -> np.ndarray:
