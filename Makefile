@@ -132,7 +132,7 @@ space := $(subst ,, )
 artifact = $(1).yaml $(1).npz
 stiff_figs = $(foreach k,$(3),$(1)/plots/$(2)-$(FIG_$(k)).png)
 COMPARE_FIGS := $(foreach f,error impulse stiffness path3d,$(P)/plots/compare-$(f).png)
-STILL := $(P)/plots/run-variable-still.png
+STILL := $(P)/run-variable-still.png
 
 # -- Sec. 3.1, Fig. 2: task constraints (2-D)
 $(call artifact,$(C)/demos) &: $(C)/params/ingest.yaml $(wildcard examples/constraints-2d/*.csv) \
@@ -202,6 +202,7 @@ $(COMPARE_FIGS) &: $(P)/run-constant.yaml $(P)/run-variable.yaml $(P)/train.yaml
 # The report's picture of the arm, a stage of its own (about 1 s of offscreen rendering)
 # so that it is drawn beside the comparison instead of after everything else; where no
 # offscreen OpenGL exists it is a placeholder PNG that says so, as the report's own is.
+# Beside the run, not in plots/ (the report lists every PNG there as a figure).
 $(STILL): $(P)/run-variable.yaml
 	$(VIL) still $< -o $@ --placeholder-ok
 

@@ -104,3 +104,23 @@ def test_another_environment_is_refused() -> None:
     assert forkserver._same_environment({**ours, "MAKELEVEL": "2", "MAKEFLAGS": "-j"}, ours)
     assert not forkserver._same_environment({**ours, "PYTHONHASHSEED": "1"}, ours)
     assert not forkserver._same_environment({**ours, "OPENBLAS_NUM_THREADS": "1"}, ours)
+
+
+def test_the_late_imports_wait_for_the_fits_or_an_idle_server() -> None:
+    """PRELOAD in order; LATE (numba, mujoco: the simulation's) only once LATE_AFTER children
+    were forked (make reproduce's ingests, preprocessing and fits) or after IDLE_S idle."""
+    sys.path.insert(0, str(TOOL.parent))
+    try:
+        import forkserver as fs
+    finally:
+        sys.path.remove(str(TOOL.parent))
+    steps, late = ["a", "b"], ["numba", "mujoco"]
+    assert fs.next_step(steps, late, 0, 0.0) == "a"
+    assert fs.next_step(steps, late, 0, 0.0) == "b"
+    busy = 0.5 * fs.IDLE_S
+    assert fs.next_step(steps, late, fs.LATE_AFTER - 1, busy) is None  # a fit may be coming
+    assert late == ["numba", "mujoco"]
+    assert fs.next_step(steps, late, fs.LATE_AFTER - 1, fs.IDLE_S) == "numba"  # idle: now
+    assert fs.next_step(steps, late, fs.LATE_AFTER, 0.0) == "mujoco"  # the fits have started
+    assert fs.next_step(steps, late, fs.LATE_AFTER, 0.0) is None and not steps and not late
+    assert set(fs.LATE) >= {"numba", "mujoco"} and not set(fs.LATE) & set(fs.PRELOAD)

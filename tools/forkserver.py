@@ -70,7 +70,7 @@ PRELOAD: tuple[str, ...] = (
 #: chain, e.g. at the simulation, gets them at once).
 LATE: tuple[str, ...] = ("mujoco", "numba", "vilcli.stages.simulate", "vilcli.stages.report")
 LATE_AFTER = 6
-IDLE_S = 0.15
+IDLE_S = 0.3
 _HEADER = struct.Struct("!I")
 
 
@@ -187,10 +187,9 @@ def _serve_forever(listener: socket.socket, env: dict[str, str], parent: int) ->
         steps, late = list(PRELOAD), list(LATE)
         forked, idle_since = 0, time.monotonic()
         while os.getppid() == parent:
-            if steps:
-                _preload(steps.pop(0))
-            elif late and (forked >= LATE_AFTER or time.monotonic() - idle_since >= IDLE_S):
-                _preload(late.pop(0))
+            step = next_step(steps, late, forked, time.monotonic() - idle_since)
+            if step is not None:
+                _preload(step)
             timeout = 0.0 if steps else 0.05 if late else 0.5
             busy = False
             while select.select([listener], [], [], timeout)[0]:
@@ -205,6 +204,17 @@ def _serve_forever(listener: socket.socket, env: dict[str, str], parent: int) ->
         code = 1
     _reap(2.0)
     os._exit(code)
+
+
+def next_step(steps: list[str], late: list[str], forked: int, idle_s: float) -> str | None:
+    """The module to import now, taken from ``steps`` (PRELOAD's left) or ``late`` (LATE's),
+    or None (wait): every PRELOAD step first; a LATE one once ``forked`` children were
+    forked (at least LATE_AFTER) or the server has been idle ``idle_s`` >= IDLE_S seconds."""
+    if steps:
+        return steps.pop(0)
+    if late and (forked >= LATE_AFTER or idle_s >= IDLE_S):
+        return late.pop(0)
+    return None
 
 
 def _reap(patience: float) -> bool:

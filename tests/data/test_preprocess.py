@@ -97,7 +97,7 @@ def test_resample_to_dt() -> None:
     np.testing.assert_allclose(np.diff(out.t), 0.01, atol=1e-12)
 
 
-@pytest.mark.parametrize("kind", ["random", "smooth", "nearly-constant"])
+@pytest.mark.parametrize("kind", ["random", "smooth", "nearly-constant", "repeated"])
 def test_slerp_matches_scipy_signs_included(kind: str) -> None:
     """Our numpy slerp against scipy.spatial.transform.Slerp: the same quaternions (not only
     the same rotations) within rounding, with sign flips and unnormalised input, at the
@@ -111,10 +111,12 @@ def test_slerp_matches_scipy_signs_included(kind: str) -> None:
         if kind == "random":
             q = rng.normal(size=(m, 4))
         else:
-            scale = 0.05 if kind == "smooth" else 1e-10
+            scale = 1e-10 if kind == "nearly-constant" else 0.05
             rv = np.cumsum(rng.normal(scale=scale, size=(m, 3)), axis=0)
             q = Rotation.from_rotvec(rv).as_quat() * rng.choice([-1.0, 1.0], size=(m, 1))
             q *= rng.uniform(0.5, 2.0, size=(m, 1))
+            if kind == "repeated":  # the same orientation twice: no rotation to interpolate
+                q[1::2] = q[0::2][: len(q[1::2])]
         t_new = np.concatenate([np.linspace(t[0], t[-1], 61), t])
         want = Slerp(t, Rotation.from_quat(q))(t_new).as_quat()
         np.testing.assert_allclose(slerp(t, q, t_new), want, rtol=0, atol=4e-15)
@@ -131,6 +133,23 @@ def test_resample_interpolates_orientation_on_the_shortest_arc() -> None:
     np.testing.assert_allclose(np.abs(mid), [0, 0, np.sin(np.pi / 8), np.cos(np.pi / 8)],
                                atol=1e-15)  # fmt: skip
     assert mid[2] * mid[3] > 0  # +45 deg about z, not the long way round
+
+
+def test_a_zero_quaternion_is_an_input_error_not_nan() -> None:
+    t = np.linspace(0.0, 1.0, 5)
+    q = np.tile([0.0, 0.0, 0.0, 1.0], (5, 1))
+    q[3] = 0.0
+    demos = DemoSet.from_demos([t], [np.zeros((5, 3))], quats=[q], names=["rec7"])
+    with pytest.raises(
+        InputError,
+        match=r"demonstration 0 \(rec7\): the orientation of "
+        r"sample 3 is \[0.0, 0.0, 0.0, 0.0\] \(x y z w\), not a rotation",
+    ):
+        preprocess(demos, PreprocessConfig(samples=9))
+    with pytest.raises(ValueError, match="zero-length"):
+        slerp(t, q, t)
+    with pytest.raises(ValueError, match="within the sample times"):
+        slerp(t, np.tile([0.0, 0.0, 0.0, 1.0], (5, 1)), np.array([1.5]))
 
 
 def test_smoothing_reduces_noise() -> None:

@@ -77,3 +77,17 @@ def test_the_makefile_tracks_every_file_the_report_writes(tmp_path: Path) -> Non
     m = re.search(r"^REPORT\s*:=\s*(.+)$", (REPO / "Makefile").read_text(), flags=re.M)
     assert m, "no REPORT := ... in the Makefile"
     assert m.group(1).split() == [str(md), str(md.with_suffix(".html")), str(still_path(md))]
+
+
+def test_the_report_uses_the_still_stage_and_it_is_not_a_figure(tmp_path: Path) -> None:
+    """make reproduce renders the still with vil still beside the run (a PNG in a plots
+    folder would be listed by the report as a figure: the arm twice) and gives it to the
+    report."""
+    cmds = _commands(tmp_path)
+    (still,) = [c for c in cmds if c[1] == "still"]
+    (report,) = [c for c in cmds if c[1] == "report"]
+    png = Path(_option(still, "-o") or "")
+    assert png.suffix == ".png" and "plots" not in png.parts, png
+    assert still[2] == str(png.parent / "run-variable.yaml")
+    assert _option(report, "--still") == str(png)
+    assert cmds.index(still) < cmds.index(report)

@@ -168,10 +168,16 @@ def test_report_refuses_a_still_of_another_run_and_keeps_its_files(
     plain = tmp_path / "plain.png"
     plain.write_bytes(still_mod.placeholder_png("not a still"))  # a PNG without the chunks
     broken = tmp_path / "broken.png"
-    broken.write_bytes(still.read_bytes()[:60])
+    broken.write_bytes(still.read_bytes()[:60])  # inside the first text chunk
+    no_end = tmp_path / "no-end.png"
+    no_end.write_bytes(still.read_bytes()[:-12])  # every chunk but IEND
+    cut = tmp_path / "cut.png"
+    cut.write_bytes(still.read_bytes()[: len(still.read_bytes()) // 2])  # in the image data
     for bad, why in ((stale, "is a frame of another run than"),
                      (plain, "is not a still frame of vil still"),
-                     (broken, "truncated or corrupt PNG")):  # fmt: skip
+                     (broken, "truncated or corrupt PNG (chunk b'iTXt')"),
+                     (no_end, "truncated or corrupt PNG (no IEND chunk)"),
+                     (cut, "truncated or corrupt PNG (chunk b'IDAT')")):  # fmt: skip
         r = vil("report", "--constraints", experiments / "constraints", "--point-to-point",
                 experiments / "point-to-point", "--still", bad, "-o", md)  # fmt: skip
         assert r.code == 1, r.err

@@ -185,6 +185,20 @@ def _resample(
     return t_new, x_new, q_new
 
 
+def _check_quats(q: np.ndarray | None, n: int, name: str) -> None:
+    """Orientations that can be interpolated: finite, none of zero length."""
+    if q is None:
+        return
+    norms = np.linalg.norm(q, axis=1)
+    bad = np.flatnonzero(~(norms > 1e-12) | ~np.isfinite(norms))
+    if bad.size:
+        raise InputError(
+            f"demonstration {n} ({name}): the orientation of sample {int(bad[0])} is "
+            f"{q[bad[0]].tolist()} (x y z w), not a rotation ({bad.size} such samples); "
+            "fix the recording or drop the orientation columns"
+        )
+
+
 def _qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Hamilton products a b of quaternions x y z w, (n, 4) each."""
     av, aw, bv, bw = a[:, :3], a[:, 3:], b[:, :3], b[:, 3:]
@@ -204,10 +218,18 @@ def slerp(t: np.ndarray, q: np.ndarray, t_new: np.ndarray) -> np.ndarray:
 
     Args:
         t: (m,) increasing sample times [s], m >= 2.
-        q: (m, 4) quaternions x y z w at those times (normalised here).
+        q: (m, 4) quaternions x y z w at those times (normalised here; none of zero length).
         t_new: (n,) times within [t[0], t[-1]] [s].
+
+    Raises:
+        ValueError: a quaternion of zero length, or a time outside [t[0], t[-1]].
     """
-    qn = q / np.linalg.norm(q, axis=1, keepdims=True)
+    norms = np.linalg.norm(q, axis=1, keepdims=True)
+    if not np.all(norms > 0.0):
+        raise ValueError("zero-length quaternions cannot be interpolated")
+    if t_new.size and (np.min(t_new) < t[0] or np.max(t_new) > t[-1]):
+        raise ValueError("slerp interpolates within the sample times only")
+    qn = q / norms
     i = np.clip(np.searchsorted(t, t_new) - 1, 0, len(t) - 2)
     u = ((t_new - t[i]) / (t[i + 1] - t[i]))[:, None]
     conj = qn[i] * np.array([-1.0, -1.0, -1.0, 1.0])
@@ -442,6 +464,7 @@ def _process_demos(demos: DemoSet, cfg: PreprocessConfig, method: str) -> _Proce
             done.trimmed.append(cut)
             done.end_speeds.append(ends)
         if resampled:
+            _check_quats(tr.q, n, name)
             count = _resample_count(tr.t, cfg, name, total)
             total += count
             t, x, q = _resample(tr.t, tr.x, tr.q, count)

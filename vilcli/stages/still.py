@@ -227,41 +227,48 @@ def _with_text(png: bytes, caption: str, run_sha: str, rendered: bool) -> bytes:
 
 
 def png_text(png: bytes, path: Path) -> Mapping[str, str]:
-    """The iTXt / tEXt chunks of a PNG (keyword -> text), read up to the image data.
+    """The iTXt / tEXt chunks of a PNG (keyword -> text) before its image data; every chunk
+    up to IEND is checked (length and CRC), so a truncated file is refused.
 
     Raises:
-        InputError: not a PNG, or a truncated or corrupt chunk.
+        InputError: not a PNG, or a truncated or corrupt chunk, or no IEND.
     """
     if not png.startswith(_SIGNATURE):
         raise InputError("is not a PNG file", path)
     out: dict[str, str] = {}
-    pos = len(_SIGNATURE)
-    while pos + 8 <= len(png):
-        (n,) = struct.unpack("!I", png[pos : pos + 4])
-        kind = png[pos + 4 : pos + 8]
-        data = png[pos + 8 : pos + 8 + n]
-        crc = png[pos + 8 + n : pos + 12 + n]
+    pos, image = len(_SIGNATURE), False
+    while True:
+        head = png[pos : pos + 8]
+        kind = head[4:]
+        n = struct.unpack("!I", head[:4])[0] if len(head) == 8 else -1
+        data = png[pos + 8 : pos + 8 + n] if n >= 0 else b""
+        crc = png[pos + 8 + n : pos + 12 + n] if n >= 0 else b""
         if (
-            len(data) != n
+            n < 0
+            or len(data) != n
             or len(crc) != 4
-            or struct.unpack("!I", crc)[0] != zlib.crc32(kind + data)
+            or crc != struct.pack("!I", zlib.crc32(kind + data))
         ):
-            raise InputError(f"is a truncated or corrupt PNG (chunk {kind!r})", path)
-        if kind in (b"IDAT", b"IEND"):
-            break
-        try:
-            if kind == b"tEXt":
-                key, _, value = data.partition(b"\0")
-                out[key.decode("latin-1")] = value.decode("latin-1")
-            elif kind == b"iTXt":
-                key, _, rest = data.partition(b"\0")
-                if rest[:1] == b"\0":  # uncompressed only (what write_still writes)
-                    _lang, _, rest = rest[2:].partition(b"\0")
-                    _tkey, _, value = rest.partition(b"\0")
-                    out[key.decode("latin-1")] = value.decode("utf-8")
-        except UnicodeDecodeError:
-            raise InputError(
-                f"has a PNG text chunk that is not valid text ({kind!r})", path
-            ) from None
+            where = f"chunk {kind!r}" if len(head) == 8 else "no IEND chunk"
+            raise InputError(f"is a truncated or corrupt PNG ({where})", path)
+        if kind == b"IEND":
+            return out
+        image = image or kind == b"IDAT"
+        if not image and kind in (b"tEXt", b"iTXt"):
+            out.update([_text_chunk(kind, data, path)])
         pos += 12 + n
-    return out
+
+
+def _text_chunk(kind: bytes, data: bytes, path: Path) -> tuple[str, str]:
+    """(keyword, text) of a tEXt or an uncompressed iTXt chunk's data."""
+    key, _, rest = data.partition(b"\0")
+    try:
+        if kind == b"tEXt":
+            return key.decode("latin-1"), rest.decode("latin-1")
+        if rest[:1] != b"\0":  # compressed iTXt: not what write_still writes
+            return key.decode("latin-1"), ""
+        _lang, _, rest = rest[2:].partition(b"\0")
+        _tkey, _, value = rest.partition(b"\0")
+        return key.decode("latin-1"), value.decode("utf-8")
+    except UnicodeDecodeError:
+        raise InputError(f"has a PNG text chunk that is not valid text ({kind!r})", path) from None
