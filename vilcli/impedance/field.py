@@ -221,9 +221,6 @@ class StiffnessField:
     attractor: np.ndarray
     params: StiffnessParams = field(default_factory=StiffnessParams)
     _pre: dict[str, Any] = field(init=False, repr=False, compare=False)
-    _at: Callable[[Any], tuple[np.ndarray, np.ndarray]] = field(
-        init=False, repr=False, compare=False
-    )
 
     # ------------------------------------------------------------------ construction
     def __post_init__(self) -> None:
@@ -251,7 +248,9 @@ class StiffnessField:
         }
         object.__setattr__(self, "_pre", pre)
         pre["vector"] = field_vector(self.packed()) if d in (2, 3) else None
-        object.__setattr__(self, "_at", self._first_at)
+        # `at` is looked up in the instance first: the first call puts the compiled path
+        # there, so that a call is one Python call into it (the method below is its docs)
+        object.__setattr__(self, "at", self._first_at)
 
     def __reduce__(self) -> tuple[Any, ...]:
         """Pickle by the defining arrays (the precomputed closures are rebuilt)."""
@@ -410,11 +409,12 @@ class StiffnessField:
         first call: numba's, or the same kernel as Python with ``VIL_NO_JIT=1``), other
         dimensions go through :meth:`evaluate`. Agrees with :meth:`evaluate` to 1e-12.
         """
-        return self._at(x)
+        return self._first_at(x)  # (reached only without the instance's own `at`)
 
     def _first_at(self, x: Any) -> tuple[np.ndarray, np.ndarray]:
-        object.__setattr__(self, "_at", self._make_at())
-        return self._at(x)
+        fast = self._make_at()
+        object.__setattr__(self, "at", fast)
+        return fast(x)
 
     def _make_at(self) -> Callable[[Any], tuple[np.ndarray, np.ndarray]]:
         d = self.d
