@@ -598,3 +598,30 @@ def test_kd_bytes_do_not_depend_on_the_threads(d: int) -> None:
     assert k_many.tobytes() == k_one.tobytes() and d_many.tobytes() == d_one.tobytes()
     k_again, d_again = field.kd(pts)
     assert k_again.tobytes() == k_many.tobytes() and d_again.tobytes() == d_many.tobytes()
+
+
+@pytest.mark.parametrize("d", [2, 3])
+def test_at_takes_any_form_of_one_point(d: int) -> None:
+    """at() reads x as any 1-D float64 array (strided, read-only, a broadcast) or converts
+    it (a list, big-endian doubles, a (1, d) row): the same K and D, bit for bit; fresh arrays
+    each call; a wrong length is a ValueError, not a read past the end."""
+    field = random_field(5, d, 3, MID)
+    x = field.attractor + np.linspace(0.1, 0.3, d)
+    k_ref, d_ref = field.at(x.copy())
+    grid = np.zeros((d, 2))
+    grid[:, 1] = x  # a column of a C array: stride 16 bytes
+    frozen = x.copy()
+    frozen.flags.writeable = False
+    forms = [grid[:, 1], frozen, list(x), x.astype(">f8"),
+             x[None, :], np.repeat(x, 3)[::3]]  # fmt: skip
+    for form in forms:
+        k1, d1 = field.at(form)
+        np.testing.assert_array_equal(k1, k_ref)
+        np.testing.assert_array_equal(d1, d_ref)
+    same = np.full(d, 0.2)
+    np.testing.assert_array_equal(field.at(np.broadcast_to(0.2, (d,)))[0], field.at(same)[0])
+    k_a, _ = field.at(x)
+    k_b, _ = field.at(x)
+    assert k_a is not k_b and not np.shares_memory(k_a, k_b)
+    with pytest.raises(ValueError):
+        field.at(np.zeros(d + 1))

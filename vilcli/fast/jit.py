@@ -91,7 +91,7 @@ def _warm(k: Kernels) -> None:
     load(k.ds_velocity_at, z(3), ds, z(3))
     load(k.ds_euler, z(3), 0.001, ds, lay.plain(lay.DSWork(z(3), z(1))), z(1, 6))
     field = z(lay.FIELD_HEAD + lay.FIELD_ROW3)
-    load(k.field_kd_at, z(3), field, z(3, 3), z(3, 3))
+    load(k.field_kd_at, z(6)[::2], field, z(3, 3), z(3, 3))  # (x: layout "A", as at() passes)
     link = lay.MjLink(0, 0, 0, 0, 0, 0, 0, 0)
     buf = lay.StepBuffers(z(7), z(7), z(7), z(1), z(16), z(7), z(6, 7), z(6, 7))
     ctl = lay.ControlParams(z(7, 22), z(3, 7), 0, z(2, 3, 3), field)

@@ -428,16 +428,19 @@ class StiffnessField:
             return at_general
         kern = kernels()
         fp = self._pre["vector"]
-        shape, strides = (d, d), (8,)
+        shape = (d, d)
         if kern is None:
             fn: Callable[..., None] = src.field_kd_at
-        else:  # the compiled wrapper itself: at() passes exactly its argument types
-            fn = entry_point(kern.field_kd_at, np.zeros(d), fp, empty(shape), empty(shape))
+        else:  # the compiled wrapper itself: at() passes exactly its argument types, x as
+            # any 1-D float64 array (numba's layout "A": strided or not), so that checking
+            # x costs its type, dtype and ndim only
+            x_any = np.zeros(2 * d)[::2]
+            fn = entry_point(kern.field_kd_at, x_any, fp, empty(shape), empty(shape))
         ndarray, f8 = np.ndarray, np.dtype(np.float64)
 
         def at(x: Any) -> tuple[np.ndarray, np.ndarray]:
-            if type(x) is not ndarray or x.dtype is not f8 or x.strides != strides:
-                x = np.ascontiguousarray(x, dtype=f8).reshape(d)  # (not a contiguous 1-D)
+            if type(x) is not ndarray or x.dtype is not f8 or x.ndim != 1:
+                x = np.asarray(x, dtype=f8).reshape(d)  # (a list, another dtype, (1, d))
             k_out = empty(shape)
             d_out = empty(shape)
             fn(x, fp, k_out, d_out)  # (raises ValueError unless x.shape == (d,))
