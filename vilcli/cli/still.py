@@ -50,8 +50,8 @@ def still_cmd(
     height: HeightOpt = 720,
     placeholder_ok: PlaceholderOpt = False,
 ) -> None:
-    """Render one frame of a run offscreen: the arm, the reference path, the goal, the
-    tool's path so far, the stiffness ellipsoid and the force arrow.
+    """Render one frame of a run as PNG (offscreen): the arm, the reference path, the goal,
+    the tool's path so far, the stiffness ellipsoid and the force arrow.
 
     Example: vil still out/point-to-point/run-variable.yaml -o out/arm.png --time 0.525
     """
