@@ -10,9 +10,10 @@ import pytest
 
 from tests.support.chromium import find_chromium, measure
 from tests.support.data import PNG_MAGIC, ok, vil
-from vilcli.errors import ConfigError
 from vilcli.report.page import FIGURES, png_header_size
+from vilcli.sim.video import NoOffscreenGL
 from vilcli.stages.report import run_report, still_path
+from vilcli.stages.still import StillFrame
 
 
 def _report(root: Path, name: str) -> Path:
@@ -70,12 +71,13 @@ def test_same_artifacts_same_report_bytes(experiments: Path, report: Path) -> No
 
 def test_report_is_written_all_or_nothing(experiments: Path, report: Path) -> None:
     out = _report(experiments, "c")
+    first = StillFrame(PNG_MAGIC + b"first", "first", True, "", 0.0)
     run_report(experiments / "constraints", experiments / "point-to-point", out,
-               still_renderer=lambda _: (b"\x89PNG\r\n\x1a\nfirst", "first"))  # fmt: skip
+               still_renderer=lambda _: first)  # fmt: skip
     before = {p.name: p.read_bytes() for p in out.parent.iterdir()}
     assert len(before) == 3
 
-    def broken(_: Path) -> tuple[bytes, str]:
+    def broken(_: Path) -> StillFrame:
         raise RuntimeError("renderer crashed")
 
     with pytest.raises(RuntimeError, match="renderer crashed"):
@@ -83,13 +85,18 @@ def test_report_is_written_all_or_nothing(experiments: Path, report: Path) -> No
     assert {p.name: p.read_bytes() for p in out.parent.iterdir()} == before
 
 
-def test_without_offscreen_rendering_the_report_says_so(experiments: Path) -> None:
+def test_without_offscreen_rendering_the_report_says_so(
+    experiments: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import vilcli.sim.video as video
+
     out = _report(experiments, "d")
 
-    def no_gl(_: Path) -> tuple[bytes, str]:
-        raise ConfigError("no offscreen OpenGL context could be created (egl: failed)")
+    def no_gl(*_a: object, **_k: object) -> bytes:
+        raise NoOffscreenGL("no offscreen OpenGL context could be created (egl: failed)")
 
-    done = run_report(experiments / "constraints", experiments / "point-to-point", out, no_gl)
+    monkeypatch.setattr(video, "render_still", no_gl)  # the report's own renderer meets it
+    done = run_report(experiments / "constraints", experiments / "point-to-point", out)
     assert not done.still_rendered
     for page in (out, out.with_suffix(".html")):
         text = page.read_text()

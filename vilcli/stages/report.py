@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from vilcli.artifacts.store import output_transaction
-from vilcli.errors import ConfigError, OutputError
+from vilcli.errors import OutputError
 from vilcli.report.claims import Claim
 from vilcli.report.page import (
     FigureEntry,
@@ -19,11 +19,11 @@ from vilcli.report.page import (
     markdown,
     png_header_size,
 )
-from vilcli.stages.still import placeholder_png, read_still
+from vilcli.stages.still import StillFrame, read_still, render_run_still
 
-#: Renders the still: (run manifest) -> (PNG bytes, caption). Raises ConfigError when
-#: there is no offscreen OpenGL here.
-StillRenderer = Callable[[Path], tuple[bytes, str]]
+#: Renders the still of a run manifest (default: ``render_run_still`` of
+#: :mod:`vilcli.stages.still`, with its placeholder where no offscreen OpenGL exists).
+StillRenderer = Callable[[Path], StillFrame]
 
 
 @dataclass(frozen=True)
@@ -45,13 +45,8 @@ def still_path(output: Path) -> Path:
     return output.with_name(f"{output.stem}-arm.png")
 
 
-def render_run_still(run_path: Path) -> tuple[bytes, str]:
-    """A frame of the run just after its first disturbance (else half way), and its caption
-    (:func:`vilcli.stages.still.render_run_still`, 1280 x 720 px)."""
-    from vilcli.stages.still import render_run_still as render
-
-    frame = render(run_path)
-    return frame.png, frame.caption
+def _render_still(run_path: Path) -> StillFrame:
+    return render_run_still(run_path, placeholder_ok=True)
 
 
 def beyond_figure_paths(output: Path) -> tuple[Path, ...]:
@@ -75,12 +70,13 @@ def run_report(
     .html beside it and the still frame ``NAME-arm.png``, all or nothing.
 
     The still is a frame of ``point_to_point/run-variable.yaml`` from the video renderer
-    (``still_renderer``, default :func:`render_run_still`). Where no offscreen OpenGL
-    exists the pages say so and the PNG is a placeholder that says the same, so the set
-    of files written never changes. With ``beyond`` (the folder of ``make beyond``'s
-    studies) the pages get the "Beyond the paper" section (:mod:`vilcli.report.beyond`) and
-    its three figures go beside the report (:func:`beyond_figure_paths`). The files are one
-    transaction (checked and locked before any artifact is read): all are replaced, or none.
+    (``still_renderer``, default :func:`vilcli.stages.still.render_run_still`). Where no
+    offscreen OpenGL exists the pages say so and the PNG is a placeholder that says the
+    same, so the set of files written never changes. With ``beyond`` (the folder of
+    ``make beyond``'s studies) the pages get the "Beyond the paper" section
+    (:mod:`vilcli.report.beyond`) and its three figures go beside the report
+    (:func:`beyond_figure_paths`). The files are one transaction (checked and locked before
+    any artifact is read): all are replaced, or none.
 
     With ``still_file`` (a PNG of ``vil still``) that frame is used instead of rendering
     one (its caption and whether it was rendered come from its text chunks); it must show
@@ -89,7 +85,7 @@ def run_report(
     if output.suffix != ".md":
         raise OutputError("the report must end in .md (the HTML page goes beside it)", output)
     html, still = output.with_suffix(".html"), still_path(output)
-    render = render_run_still if still_renderer is None else still_renderer
+    render = _render_still if still_renderer is None else still_renderer
     extra = beyond_figure_paths(output) if beyond is not None else ()
     run = point_to_point / "run-variable.yaml"
     inputs = [still_file] if still_file is not None else []
@@ -97,18 +93,10 @@ def run_report(
         content = collect(constraints, point_to_point, output)
         if beyond is not None:
             content = _with_beyond(content, beyond, extra, tx)
-        if still_file is not None:
-            frame = read_still(still_file, run)
-            png, caption, rendered = frame.png, frame.caption, frame.rendered
-        else:
-            try:
-                png, caption = render(run)
-                rendered = True
-            except ConfigError as exc:
-                caption = f"No still frame of the arm: rendering is not available here ({exc})."
-                png, rendered = placeholder_png(caption), False
-        tx.add_file(still, png)
-        staged = Still(still.name, caption, *png_header_size(png)) if rendered else None
+        frame = read_still(still_file, run) if still_file is not None else render(run)
+        tx.add_file(still, frame.png)
+        caption, rendered = frame.caption, frame.rendered
+        staged = Still(still.name, caption, *png_header_size(frame.png)) if rendered else None
         content = replace(content, still=staged or Still(None, caption))
         tx.add_file(html, html_page(content).encode())
         tx.add_file(output, markdown(content).encode())

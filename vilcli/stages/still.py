@@ -22,7 +22,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
-from vilcli.errors import ConfigError, InputError
+from vilcli.errors import ConfigError, InputError, OutputError
 
 #: By default the frame shows the run this long after the end of its first disturbance
 #: [s] (the video holds the force arrow 0.25 s after a 5 ms impulse); half way without one.
@@ -138,7 +138,6 @@ def write_still(
     """Render the still of ``run_path`` (:func:`render_run_still`) and write it to
     ``output`` (.png) atomically; nothing is written on failure."""
     from vilcli.artifacts.store import output_transaction
-    from vilcli.errors import OutputError
 
     if output.suffix.lower() != ".png":
         raise OutputError("the still frame must be a .png file", output)
