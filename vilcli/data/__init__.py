@@ -2,5 +2,6 @@
 
 ``demoset`` (the record), ``sources`` (files, globs, folders, rosbag2, ``lasa:NAME``),
 ``csvfile``, ``mcap``, ``lasa`` (the readers), ``preprocess`` (training data),
-``selection`` (choosing demonstrations by index).
+``selection`` (choosing demonstrations by index), ``quaternion`` (their products, shared
+with the run logs).
 """

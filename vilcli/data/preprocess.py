@@ -36,6 +36,7 @@ import numpy as np
 
 from vilcli.config import check_number
 from vilcli.data.demoset import DemoSet
+from vilcli.data.quaternion import mul as quat_mul
 from vilcli.data.savgol import savgol
 from vilcli.data.selection import parse_index_spec, select_demos
 from vilcli.errors import ConfigError, InputError
@@ -199,14 +200,6 @@ def _check_quats(q: np.ndarray | None, n: int, name: str) -> None:
         )
 
 
-def _qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Hamilton products a b of quaternions x y z w, (n, 4) each."""
-    av, aw, bv, bw = a[:, :3], a[:, 3:], b[:, :3], b[:, 3:]
-    return np.hstack(
-        [aw * bv + bw * av + np.cross(av, bv), aw * bw - np.sum(av * bv, axis=1, keepdims=True)]
-    )
-
-
 def slerp(t: np.ndarray, q: np.ndarray, t_new: np.ndarray) -> np.ndarray:
     """Spherical linear interpolation of orientations, (n, 4) quaternions x y z w.
 
@@ -229,18 +222,17 @@ def slerp(t: np.ndarray, q: np.ndarray, t_new: np.ndarray) -> np.ndarray:
         raise ValueError("zero-length quaternions cannot be interpolated")
     if t_new.size and (np.min(t_new) < t[0] or np.max(t_new) > t[-1]):
         raise ValueError("slerp interpolates within the sample times only")
-    qn = q / norms
+    qn = (q / norms)[:, [3, 0, 1, 2]]  # w x y z
     i = np.clip(np.searchsorted(t, t_new) - 1, 0, len(t) - 2)
     u = ((t_new - t[i]) / (t[i + 1] - t[i]))[:, None]
-    conj = qn[i] * np.array([-1.0, -1.0, -1.0, 1.0])
-    rel = _qmul(conj, qn[i + 1])
-    rel *= np.where(rel[:, 3:] < 0.0, -1.0, 1.0)  # the shorter way round
-    vnorm = np.linalg.norm(rel[:, :3], axis=1, keepdims=True)
-    half = np.arctan2(vnorm, rel[:, 3:])  # half the angle of the relative rotation
+    rel = quat_mul(qn[i] * np.array([1.0, -1.0, -1.0, -1.0]), qn[i + 1])  # conj(q_i) q_{i+1}
+    rel *= np.where(rel[:, :1] < 0.0, -1.0, 1.0)  # the shorter way round
+    vnorm = np.linalg.norm(rel[:, 1:], axis=1, keepdims=True)
+    half = np.arctan2(vnorm, rel[:, :1])  # half the angle of the relative rotation
     tiny = vnorm < 1e-12
     scale = np.where(tiny, u, np.sin(u * half) / np.where(tiny, 1.0, vnorm))
-    step = np.hstack([rel[:, :3] * scale, np.cos(u * half)])
-    return _qmul(qn[i], step)
+    step = np.hstack([np.cos(u * half), rel[:, 1:] * scale])
+    return quat_mul(qn[i], step)[:, [1, 2, 3, 0]]  # x y z w
 
 
 def smoothed_speed(t: np.ndarray, x: np.ndarray, window: float) -> np.ndarray:

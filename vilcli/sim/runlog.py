@@ -59,6 +59,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from vilcli.artifacts.store import atomic_write_bytes
+from vilcli.data.quaternion import mul as quat_mul
 from vilcli.sim.cdr import CdrLayout, joint_state_layout, stamp_columns, tf_layout
 from vilcli.sim.scene import (
     eigenvalue_range,
@@ -361,24 +362,9 @@ def _link_transforms(
     r = xmat[:, parents]  # (m, L, 3, 3)
     tr = np.stack([(r[..., 0, i] * d[..., 0] + r[..., 1, i] * d[..., 1]) + r[..., 2, i] * d[..., 2]
                    for i in range(3)], axis=-1)  # fmt: skip
-    rel = _quat_mul(xquat[:, parents] * np.array([1.0, -1.0, -1.0, -1.0]), xquat[:, children])
+    rel = quat_mul(xquat[:, parents] * np.array([1.0, -1.0, -1.0, -1.0]), xquat[:, children])
     rel[rel[..., 0] < 0] *= -1.0
     return tr, rel[..., [1, 2, 3, 0]]
-
-
-def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a b of quaternions (..., 4), w x y z, term by term as ``mju_mulQuat``."""
-    a0, a1, a2, a3 = (a[..., i] for i in range(4))
-    b0, b1, b2, b3 = (b[..., i] for i in range(4))
-    return np.stack(
-        [
-            a0 * b0 - a1 * b1 - a2 * b2 - a3 * b3,
-            a0 * b1 + a1 * b0 + a2 * b3 - a3 * b2,
-            a0 * b2 - a1 * b3 + a2 * b0 + a3 * b1,
-            a0 * b3 + a1 * b2 - a2 * b1 + a3 * b0,
-        ],
-        axis=-1,
-    )
 
 
 def _run_metadata(
