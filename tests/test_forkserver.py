@@ -124,3 +124,32 @@ def test_the_late_imports_wait_for_the_fits_or_an_idle_server() -> None:
     assert fs.next_step(steps, late, fs.LATE_AFTER, 0.0) == "mujoco"  # the fits have started
     assert fs.next_step(steps, late, fs.LATE_AFTER, 0.0) is None and not steps and not late
     assert set(fs.LATE) >= {"numba", "mujoco"} and not set(fs.LATE) & set(fs.PRELOAD)
+
+
+def test_a_stop_during_an_import_is_not_lost() -> None:
+    """SIGTERM ends the server even when it arrives inside a weakref callback, as it does
+    while the server imports (the import system's module-lock callbacks): a handler that
+    raised there had its exception printed and dropped, and the server never ended."""
+    code = (
+        "import os, signal, sys, weakref; sys.path.insert(0, sys.argv[1])\n"
+        "import forkserver as fs\n"
+        "signal.signal(signal.SIGTERM, fs._stop)\n"
+        "class T: pass\n"
+        "def cb(_):\n"
+        "    os.kill(os.getpid(), signal.SIGTERM)\n"
+        "    for _ in range(1000): pass  # the handler runs here, inside the callback\n"
+        "t = T(); r = weakref.ref(t, cb); del t\n"
+        "assert fs._stopping, 'the stop was lost'\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code, str(TOOL.parent)], capture_output=True,
+                          text=True, timeout=60)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert "Exception ignored" not in proc.stderr, proc.stderr
+
+
+def test_the_server_ends_when_its_command_ends_during_the_imports() -> None:
+    """A command that ends at once stops the server in the middle of its first imports."""
+    cmd = [sys.executable, str(TOOL), "run", "--", sys.executable, "-c", "pass"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=_env(), timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    assert "Traceback" not in proc.stderr and "Exception ignored" not in proc.stderr

@@ -166,12 +166,18 @@ def run(command: list[str]) -> int:
         shutil.rmtree(folder, ignore_errors=True)
 
 
-class _Stop(BaseException):
-    """SIGTERM: the server is to end."""
+#: SIGTERM was received: the server is to end. The handler only sets this (and the signal
+#: module writes a byte to the wake-up pipe, which ends a wait in select): an exception
+#: raised from a handler can land in a weakref callback of the import system, which prints
+#: and drops it, and a server stopped while it imported then never ended.
+_stopping = False
+#: The server's wake-up pipe (read end, write end), closed in its children.
+_wake: list[int] = []
 
 
 def _stop(_sig: int, _frame: object) -> None:
-    raise _Stop
+    global _stopping
+    _stopping = True
 
 
 def _serve_forever(listener: socket.socket, env: dict[str, str], parent: int) -> NoReturn:
@@ -180,26 +186,33 @@ def _serve_forever(listener: socket.socket, env: dict[str, str], parent: int) ->
     ``time make reproduce`` shows it."""
     code = 0
     try:
+        _wake[:] = os.pipe()
+        for fd in _wake:
+            os.set_blocking(fd, False)
+        signal.set_wakeup_fd(_wake[1])
         signal.signal(signal.SIGTERM, _stop)
         signal.signal(signal.SIGINT, signal.SIG_IGN)  # the children and `run` get it
         os.environ.clear()
         os.environ.update(env)
         steps, late = list(PRELOAD), list(LATE)
         forked, idle_since = 0, time.monotonic()
-        while os.getppid() == parent:
+        while os.getppid() == parent and not _stopping:
             step = next_step(steps, late, forked, time.monotonic() - idle_since)
             if step is not None:
                 _preload(step)
             timeout = 0.0 if steps else 0.05 if late else 0.5
             busy = False
-            while select.select([listener], [], [], timeout)[0]:
+            while not _stopping:
+                ready = select.select([listener, _wake[0]], [], [], timeout)[0]
+                if _wake[0] in ready:
+                    os.read(_wake[0], 512)  # (drained; the loop sees _stopping)
+                if listener not in ready:
+                    break
                 conn, _ = listener.accept()
                 forked += _answer(conn, listener, env)
                 busy, timeout = True, 0.0
             if _reap(0.0) or busy:
                 idle_since = time.monotonic()
-    except _Stop:
-        pass
     except BaseException:
         code = 1
     _reap(2.0)
@@ -288,6 +301,10 @@ def _child(
     code = 70
     try:
         os.setpgid(0, 0)  # signals come from the client, once
+        signal.set_wakeup_fd(-1)
+        for fd in _wake:
+            os.close(fd)
+        _wake.clear()
         for sig in (signal.SIGTERM, signal.SIGHUP):
             signal.signal(sig, signal.SIG_DFL)
         signal.signal(signal.SIGINT, signal.default_int_handler)
